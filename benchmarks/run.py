@@ -134,6 +134,17 @@ def main(argv=None) -> int:
             ),
             file=sys.stderr,
         )
+    if not args.cases:
+        # physics benchmarks beside this file; each main(argv) returns its dict
+        sys.path.insert(0, str(Path(__file__).resolve().parent))
+        import bench_radiation
+
+        quick = ["--nx", "16"] if args.quick else []
+        result["radiation"] = bench_radiation.main(["--threads", str(threads[0]), *quick])
+        import bench_dust
+
+        quick_dust = ["--nx", "24"] if args.quick else []
+        result["dust"] = bench_dust.main(["--threads", str(threads[0]), *quick_dust])
     text = json.dumps(result, indent=2)
     print(text)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)

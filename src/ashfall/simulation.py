@@ -21,6 +21,7 @@ from ashfall.integrate.timestep import hydro_timestep
 from ashfall.kernels import Kernel
 from ashfall.neighbours import build_tree, find_neighbours
 from ashfall.neighbours.density import grown_search_radius, solve_density
+from ashfall.neighbours.search import NeighbourWorkspace
 from ashfall.physics.base import PhysicsModule
 from ashfall.state import Derivatives
 
@@ -76,8 +77,14 @@ class Simulation:
         self._implicit = [
             m for m in self.modules if type(m).implicit_update is not PhysicsModule.implicit_update
         ]
+        # those split symmetrically (Strang) take dt/2 before the first kick and dt/2 after
+        # the last (``operator_split = "strang"``); the others take dt after the last kick
+        self._strang = [m for m in self._implicit if getattr(m, "operator_split", "") == "strang"]
         self.state = ic.state
         self.derivs = Derivatives(self.state.n)
+        self.nbrs = None  # the neighbour list of the current state, once computed
+        # the neighbour list of the current state is a view into these buffers
+        self._neighbour_workspace = NeighbourWorkspace()
         self.time = 0.0
         self.step_count = 0
         self.dt = 0.0
@@ -107,7 +114,14 @@ class Simulation:
         tree = build_tree(state.x, self.ndim, box)
         search_radius = self.kernel.radius * state.h * (1.0 + SKIN)
         while True:
-            nbrs = find_neighbours(tree, state.x, search_radius, box, symmetric=True)
+            nbrs = find_neighbours(
+                tree,
+                state.x,
+                search_radius,
+                box,
+                symmetric=True,
+                workspace=self._neighbour_workspace,
+            )
             t2 = _time.perf_counter()
             timings["tree"] += t2 - t0
             iterations, outside = solve_density(
@@ -150,6 +164,8 @@ class Simulation:
     def step(self, dt: float) -> None:
         """Advance by dt with kick-drift-kick (Price et al. 2018, eqs. 68-70)."""
         t0 = _time.perf_counter()
+        for module in self._strang:
+            module.implicit_update(self.state, self.nbrs, self.box, 0.5 * dt)
         every = self.run_params.reorder_every
         if every > 0 and self.step_count > 0 and self.step_count % every == 0:
             self.reorder()
@@ -179,7 +195,8 @@ class Simulation:
         self.step_count += 1
         self.timings["integrate"] += _time.perf_counter() - t0
         for module in self._implicit:
-            module.implicit_update(state, self.nbrs, self.box, dt)
+            split_dt = 0.5 * dt if module in self._strang else dt
+            module.implicit_update(state, self.nbrs, self.box, split_dt)
 
     def reorder(self) -> None:
         """Store the particles in tree order, so that neighbours sit close in memory (a run

@@ -10,6 +10,10 @@ Usage: python -m ashfall.validation [--out docs/validation] [--only NAME,...]
 from __future__ import annotations
 
 import argparse
+import datetime
+import json
+import os
+import subprocess
 import time
 from pathlib import Path
 
@@ -21,6 +25,7 @@ import numpy as np  # noqa: E402
 
 from ashfall.analysis.norms import l1, l2, shock_radius_peak  # noqa: E402
 from ashfall.config import resolve_config  # noqa: E402
+from ashfall.io.snapshot import git_revision  # noqa: E402
 from ashfall.setups import sedov, sod, soundwave  # noqa: E402
 from ashfall.simulation import Simulation  # noqa: E402
 
@@ -76,9 +81,11 @@ def problem_sod(ndim, out):
     rows = []
     resolutions = (512, 1024) if ndim == 1 else (256, 512)
     threshold = 1e-2 if ndim == 1 else 2e-2
+    # 3D: Phantom's shock-test kernel (the cubic one's lattice instability, docs/hydro.md)
+    kernel = {} if ndim == 1 else {"kernel": "quintic", "hfact": 1.0}
     errors = {}
     for nx in resolutions:
-        sim, wall = _run("sod", ndim=ndim, nx=nx)
+        sim, wall = _run("sod", ndim=ndim, nx=nx, **kernel)
         errors[nx] = sod_errors(sim)
         if nx == 512:
             sod_plot(sim, out / f"sod{ndim}d.png", f"Sod {ndim}D, nx = {nx}, t = {sim.time:g}")
@@ -87,7 +94,8 @@ def problem_sod(ndim, out):
         ratio = errors[resolutions[0]][name] / errors[resolutions[1]][name]
         rows.append(
             (
-                f"Sod {ndim}D (N = {n}), L1({name}) at nx = 512",
+                f"Sod {ndim}D (N = {n}{', quintic, h_fact 1.0' if kernel else ''}), "
+                f"L1({name}) at nx = 512",
                 errors[512][name],
                 f"≤ {threshold:g}, and falling ≥ 1.6× per doubling",
                 errors[512][name] <= threshold and ratio >= 1.6,
@@ -167,43 +175,141 @@ def problem_sedov(out):
     return rows
 
 
+def problem_radiation(out):
+    """validation.md §2 (flux-limited diffusion): rows and PNGs of the radiation package."""
+    from ashfall.physics.radiation.validation import validation_rows
+
+    return validation_rows(out)
+
+
+def problem_dust_superparticles(out):
+    """validation.md §4.6: super-particle grains in gravity and dust settling (PL15 slice)."""
+    from ashfall.physics.dust.superparticle_validation import validation_rows
+
+    return validation_rows(out)
+
+
+def problem_dust(out):
+    """validation.md §4.2–4.5, §5 (two-fluid, one-fluid, TVA dust): rows and PNGs."""
+    from ashfall.physics.dust.validation import validation_rows
+
+    return validation_rows(out)
+
+
 PROBLEMS = {
     "sod1d": lambda out: problem_sod(1, out),
     "sod3d": lambda out: problem_sod(3, out),
     "soundwave": problem_soundwave,
     "sedov": problem_sedov,
+    "radiation": problem_radiation,
+    "dust_superparticles": problem_dust_superparticles,
+    "dust": problem_dust,
 }
+
+
+def _format_value(value) -> str:
+    return f"{value:.3e}" if isinstance(value, (int, float, np.floating)) else str(value)
+
+
+def _uncommitted() -> str:
+    """' + changes' when the package's checkout differs from its commit (tracked files)."""
+    here = Path(__file__).resolve().parent
+    try:
+        result = subprocess.run(
+            ["git", "-C", str(here), "diff", "--quiet", "HEAD", "--", "."],
+            capture_output=True,
+            timeout=10,
+            check=False,
+        )
+    except (OSError, subprocess.SubprocessError):
+        return ""
+    return " + changes" if result.returncode == 1 else ""
+
+
+def _run_problem(name: str, out: Path) -> dict:
+    """Run one problem and keep its rows, with when, where and from which code they came, in
+    ``OUT/rows/NAME.json`` (so that re-running some problems keeps the others' rows)."""
+    t0 = time.perf_counter()
+    rows = PROBLEMS[name](out)
+    record = {
+        "problem": name,
+        "generated_utc": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M"),
+        "git_revision": git_revision()[:12] + _uncommitted(),
+        "seconds": round(time.perf_counter() - t0),
+        "cpus": os.cpu_count(),
+        "rows": [
+            {
+                "problem": problem,
+                "measured": _format_value(value),
+                "threshold": str(threshold),
+                "pass": bool(ok),
+                "notes": str(notes),
+                "plot": str(png),
+            }
+            for problem, value, threshold, ok, notes, png in rows
+        ],
+    }
+    rows_dir = out / "rows"
+    rows_dir.mkdir(parents=True, exist_ok=True)
+    tmp = rows_dir / f".{name}.json.tmp"
+    tmp.write_text(json.dumps(record, indent=1) + "\n")
+    tmp.replace(rows_dir / f"{name}.json")
+    print(f"{name}: {record['seconds']} s")
+    return record
+
+
+def write_report(out: Path) -> list[dict]:
+    """``OUT/report.md`` from every problem's stored rows, in the order of PROBLEMS."""
+    records = []
+    for name in PROBLEMS:
+        path = out / "rows" / f"{name}.json"
+        if path.exists():
+            records.append(json.loads(path.read_text()))
+    lines = [
+        "# ashfall validation report",
+        "",
+        "Generated by `make validate` (`python -m ashfall.validation`; `--only NAME,...` re-runs",
+        "some problems and keeps the rows of the others). Each row: the measured error beside its",
+        "threshold. Each section says when, from which commit and on how many CPUs it ran.",
+    ]
+    for record in records:
+        lines += [
+            "",
+            f"## {record['problem']}",
+            "",
+            f"Run {record['generated_utc']} UTC at commit {record['git_revision']}, "
+            f"{record['seconds']} s on {record['cpus']} CPUs.",
+            "",
+            "| problem | measured | threshold | pass | notes | plot |",
+            "|---|---|---|---|---|---|",
+        ]
+        for row in record["rows"]:
+            lines.append(
+                f"| {row['problem']} | {row['measured']} | {row['threshold']} | "
+                f"{'yes' if row['pass'] else 'NO'} | {row['notes']} | ![]({row['plot']}) |"
+            )
+    missing = [name for name in PROBLEMS if not (out / "rows" / f"{name}.json").exists()]
+    if missing:
+        lines += ["", "Not run yet: " + ", ".join(missing) + "."]
+    (out / "report.md").write_text("\n".join(lines) + "\n")
+    return records
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description="ashfall validation report")
     ap.add_argument("--out", default="docs/validation")
-    ap.add_argument("--only", default="")
+    ap.add_argument("--only", default="", help="comma-separated problems: " + ", ".join(PROBLEMS))
     args = ap.parse_args(argv)
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     names = args.only.split(",") if args.only else list(PROBLEMS)
-    rows = []
-    for name in names:
-        t0 = time.perf_counter()
-        rows += PROBLEMS[name](out)
-        print(f"{name}: {time.perf_counter() - t0:.0f} s")
-    lines = [
-        "# ashfall validation report",
-        "",
-        "Generated by `make validate`. Each row: the measured error beside its threshold.",
-        "",
-        "| problem | measured | threshold | pass | notes | plot |",
-        "|---|---|---|---|---|---|",
-    ]
-    for problem, value, threshold, ok, notes, png in rows:
-        lines.append(
-            f"| {problem} | {value:.3e} | {threshold} | {'yes' if ok else 'NO'} | "
-            f"{notes} | ![]({png}) |"
-        )
-    (out / "report.md").write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
-    return 0 if all(r[3] for r in rows) else 1
+    unknown = [name for name in names if name not in PROBLEMS]
+    if unknown:
+        ap.error(f"--only: unknown problem(s) {unknown}; choose from {list(PROBLEMS)}")
+    out.mkdir(parents=True, exist_ok=True)
+    ran = [_run_problem(name, out) for name in names]
+    write_report(out)
+    print((out / "report.md").read_text())
+    return 0 if all(row["pass"] for record in ran for row in record["rows"]) else 1
 
 
 if __name__ == "__main__":

@@ -49,10 +49,16 @@ def test_sod_1d_convergence(sod_1d):
         assert ratio >= MIN_RATIO, f"L1({name}) fell only by {ratio:.2f}"
 
 
+#: The 3D tube runs in the configuration of Phantom's own shock test: with the cubic kernel at
+#: h_fact 1.2 the close-packed lattice of the unshocked states is unstable and its noise
+#: limits convergence beyond nx = 256 (docs/hydro.md, "Lattice stability").
+KERNEL_3D = {"kernel": "quintic", "hfact": 1.0}
+
+
 @pytest.fixture(scope="module")
 def sod_3d(run_setup):
     # nx = 128 and 256 at CI size; nx = 512 (the resolution) runs in make validate
-    return {nx: sod_errors(run_setup("sod", ndim=3, nx=nx)) for nx in (128, 256)}
+    return {nx: sod_errors(run_setup("sod", ndim=3, nx=nx, **KERNEL_3D)) for nx in (128, 256)}
 
 
 def test_sod_3d_slab(sod_3d):

@@ -14,6 +14,8 @@ TINY = {
     "soundwave": {"nx": 16},
     "sedov": {"nx": 8},
     "uniformbox": {"nx": 6},
+    "dustgrains": {"nx": 8},
+    "dustsettle": {"nx": 8, "relax_orbits": 0.05},
 }
 
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from ashfall.neighbours import build_tree, find_neighbours, neighbour_search_cost
-from ashfall.neighbours.search import _neighbour_rows, _prepare
+from ashfall.neighbours.search import NeighbourWorkspace, _neighbour_rows, _prepare
 from ashfall.neighbours.tree import AUTO, DENSE, SPARSE, split_count, subtree_size
 from ashfall.state.box import Box
 
@@ -153,6 +153,25 @@ def test_strategies_and_blocks_agree(symmetric):
             indptr, indices, _ = _neighbour_rows(tree, xt, rs2, symmetric, scratch, strategy)
             np.testing.assert_array_equal(indptr, reference.indptr)
             np.testing.assert_array_equal(indices, reference.indices)
+
+
+def test_workspace_reuse_gives_the_same_lists():
+    # A workspace is reused by searches of growing and shrinking lists: each result must
+    # equal a fresh search, and its buffers grow only when a list is longer than before.
+    rng = np.random.default_rng(11)
+    box = make_box(3, "periodic")
+    x = positions("clustered", 1500, box, rng)
+    workspace = NeighbourWorkspace()
+    sizes = []
+    for neighbours in (20, 58, 30, 58):
+        radius = adaptive_radius(x, box, neighbours, rng)
+        tree = build_tree(x, 3, box, leaf_size=6)
+        fresh = find_neighbours(tree, x, radius, box)
+        reused = find_neighbours(tree, x, radius, box, workspace=workspace)
+        np.testing.assert_array_equal(reused.indptr, fresh.indptr)
+        np.testing.assert_array_equal(reused.indices, fresh.indices)
+        sizes.append(workspace.indices.shape[0])
+    assert sizes[2] == sizes[1] and sizes[1] >= sizes[0]
 
 
 def test_many_candidates_per_leaf():

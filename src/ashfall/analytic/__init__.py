@@ -5,7 +5,9 @@
 * :class:`SedovSolution` -- Sedov-Taylor point blast in 1, 2, 3D (Kamm & Timmes 2007);
 * :func:`soundwave` -- travelling linear sound wave;
 * :mod:`ashfall.analytic.dust` -- dustybox, dustywave (matrix exponential), TVA dispersion,
-  strong-drag dustyshock, Barenblatt dust diffusion, settling trajectories.
+  strong-drag dustyshock, Barenblatt dust diffusion, settling trajectories;
+* :mod:`ashfall.analytic.radiation` -- gas-radiation exchange, radiative diffusion of a sine
+  and a Gaussian, optically thin fronts, radiative-shock jump states.
 """
 
 from ashfall.analytic.dust import (
@@ -32,6 +34,15 @@ from ashfall.analytic.dust import (
     settling_terminal,
     tva_dispersion_roots,
 )
+from ashfall.analytic.radiation import (
+    ShockState,
+    exchange_equilibrium,
+    exchange_ode,
+    gaussian_pulse,
+    radiative_shock_states,
+    sine_diffusion,
+    thin_front_position,
+)
 from ashfall.analytic.riemann import (
     RAREFACTION,
     SHOCK,
@@ -52,6 +63,11 @@ __all__ = [
     "IsothermalRiemannSolution",
     "RiemannSolution",
     "SedovSolution",
+    "ShockState",
+    "exchange_equilibrium",
+    "exchange_ode",
+    "gaussian_pulse",
+    "radiative_shock_states",
     "barenblatt_dust_fraction",
     "barenblatt_support_radius",
     "dustybox",
@@ -71,7 +87,9 @@ __all__ = [
     "settling_stratified_time",
     "settling_terminal",
     "solve_riemann",
+    "sine_diffusion",
     "solve_riemann_isothermal",
     "soundwave",
+    "thin_front_position",
     "tva_dispersion_roots",
 ]

@@ -119,7 +119,10 @@ def solve_density_kernel(
             h_new = ha - func / dfunc if dfunc > 0.0 else 2.0 * ha
             # keep the step inside the bracket and within a factor of two
             h_new = min(max(h_new, 0.5 * ha), 2.0 * ha)
-            if h_new <= h_lo or h_new >= h_hi:
+            # a step below the tolerance has converged: at a root met to round-off it lands on
+            # the bracket's own end (h_new == ha == h_lo), which must not trigger the fallback
+            # (it doubled h and cost ~25 iterations back wherever particles stood still)
+            if abs(h_new - ha) >= tol * ha and (h_new <= h_lo or h_new >= h_hi):
                 h_new = 0.5 * (h_lo + h_hi) if h_hi < 1e300 else 2.0 * ha
             if h_new > h_cap:
                 if ha >= h_cap:

@@ -26,6 +26,42 @@ from ashfall.neighbours.tree import (
 # for their exact bound (leaf particles times candidate particles), so this sets how many
 # are processed per parallel pass, not a limit on the result.
 _SCRATCH_ENTRIES = 4 * 1024 * 1024
+# growth of a workspace buffer beyond what one search needed, so that a list that lengthens
+# a little from step to step does not reallocate every step
+_WORKSPACE_SLACK = 1.1
+
+
+class NeighbourWorkspace:
+    """Buffers that successive neighbour searches reuse.
+
+    A list of 10^6 particles with 60-130 neighbours each holds 0.25-0.5 GB of indices; fresh
+    arrays of that size are mapped page by page by the operating system on first write,
+    which cost more than the copies themselves (sys time of a few tenths of a second per
+    step at 10^6 particles). A search given a workspace writes into its buffers instead,
+    growing them only when a list is longer than any before.
+
+    The :class:`NeighbourList` returned by a search with a workspace is a view into it: it
+    is valid until the next search with the same workspace. A simulation holds one list at
+    a time, so one workspace serves it.
+    """
+
+    def __init__(self) -> None:
+        self.scratch = np.empty(0, dtype=np.int32)
+        self.tree_indices = np.empty(0, dtype=np.int32)
+        self.indices = np.empty(0, dtype=np.int32)
+
+    def take(self, name: str, size: int) -> np.ndarray:
+        """Buffer ``name`` with at least ``size`` entries (its contents are undefined)."""
+        buffer = getattr(self, name)
+        if buffer.shape[0] < size:
+            buffer = np.empty(int(_WORKSPACE_SLACK * size) + 1, dtype=np.int32)
+            setattr(self, name, buffer)
+        return buffer
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes held by the buffers."""
+        return self.scratch.nbytes + self.tree_indices.nbytes + self.indices.nbytes
 
 
 @dataclass(frozen=True)
@@ -68,7 +104,12 @@ class NeighbourList:
 
 
 def find_neighbours(
-    tree: Tree, x: np.ndarray, search_radius: np.ndarray, box, symmetric: bool = True
+    tree: Tree,
+    x: np.ndarray,
+    search_radius: np.ndarray,
+    box,
+    symmetric: bool = True,
+    workspace: NeighbourWorkspace | None = None,
 ) -> NeighbourList:
     """All pairs closer than the search radius, minimum image along periodic axes.
 
@@ -91,6 +132,9 @@ def find_neighbours(
         Domain; must have the periods the tree was built with.
     symmetric : bool, optional
         Include pairs within either particle's radius (True) or within ``a``'s only.
+    workspace : NeighbourWorkspace, optional
+        Buffers to write into (the list is then a view into them, valid until the next
+        search with this workspace); fresh arrays if None.
 
     Returns
     -------
@@ -106,7 +150,7 @@ def find_neighbours(
         with. All checks come before any search work.
     """
     xt, rs2 = _prepare(tree, x, search_radius, box)
-    indptr, indices, _ = _neighbour_rows(tree, xt, rs2, bool(symmetric))
+    indptr, indices, _ = _neighbour_rows(tree, xt, rs2, bool(symmetric), workspace=workspace)
     return NeighbourList(indptr, indices)
 
 
@@ -190,6 +234,7 @@ def _neighbour_rows(
     symmetric: bool,
     scratch_entries: int = _SCRATCH_ENTRIES,
     strategy: int = AUTO,
+    workspace: NeighbourWorkspace | None = None,
 ):
     """The CSR neighbour list of all particles; see :func:`find_neighbours`.
 
@@ -219,6 +264,8 @@ def _neighbour_rows(
     strategy : int, optional
         ``tree.AUTO`` (per leaf by cost), ``tree.DENSE`` or ``tree.SPARSE``; the result is
         the same.
+    workspace : NeighbourWorkspace, optional
+        Buffers to reuse; fresh ones (kept only for this call) if None.
 
     Returns
     -------
@@ -273,8 +320,9 @@ def _neighbour_rows(
     chunk_end = np.cumsum(np.add.reduceat(leaf_bound, np.arange(0, nleaves, _CHUNK)))
     row_len = np.zeros(n, dtype=np.int64)
     tree_indptr = np.zeros(n + 1, dtype=np.int64)
-    tree_indices = np.empty(0, dtype=np.int32)
-    scratch = np.empty(0, dtype=np.int32)
+    if workspace is None:
+        workspace = NeighbourWorkspace()
+    tree_indices = workspace.tree_indices
     first = 0
     while first < nchunks:
         # A block of chunks ends before the chunk whose bound would overflow the scratch
@@ -286,8 +334,7 @@ def _neighbour_rows(
         chunk_start[0] = 0
         chunk_start[1:] = chunk_end[first : last - 1] - before
         need = int(chunk_end[last - 1] - before)
-        if scratch.shape[0] < need:
-            scratch = np.empty(need, dtype=np.int32)
+        scratch = workspace.take("scratch", need)
         block_rows(
             first,
             last,
@@ -328,7 +375,7 @@ def _neighbour_rows(
             estimate = int(1.05 * total * nchunks / last) + 1
             grown = np.empty(max(total, estimate), dtype=np.int32)
             grown[: tree_indptr[p0]] = tree_indices[: tree_indptr[p0]]
-            tree_indices = grown
+            tree_indices = workspace.tree_indices = grown
         block_compact(
             first,
             last,
@@ -345,6 +392,6 @@ def _neighbour_rows(
     counts[tree.perm] = row_len
     indptr = np.zeros(n + 1, dtype=np.int64)
     np.cumsum(counts, out=indptr[1:])
-    indices = np.empty(indptr[-1], dtype=np.int32)
+    indices = workspace.take("indices", int(indptr[-1]))[: indptr[-1]]
     rows_to_particle_order(tree.perm, tree_indptr, tree_indices, indptr, indices)
     return indptr, indices, cost

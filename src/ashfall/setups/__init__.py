@@ -1,3 +1,18 @@
 """Built-in problem setups; importing this package registers them."""
 
-from ashfall.setups import sedov, sod, soundwave, uniformbox  # noqa: F401
+from ashfall.setups import (  # noqa: F401
+    dustgrains,
+    dustsettle,
+    dustybox,
+    dustydiffuse,
+    dustyshock,
+    dustywave,
+    radiation_diffusion,
+    radiation_pulse,
+    radiative_shock,
+    sedov,
+    sod,
+    soundwave,
+    thermal_relaxation,
+    uniformbox,
+)

@@ -45,9 +45,15 @@ class SodParams(CommonParams):
     )
 
 
-def slab_layers(kernel_radius: float, hfact: float) -> int:
-    """Lattice layers needed across twice the kernel support (+ the search skin)."""
-    return int(math.ceil(2.0 * kernel_radius * hfact * 1.1)) + 1
+def slab_layers(kernel_radius: float, hfact: float, open_ends_ndim: int = 0) -> int:
+    """Lattice layers needed across twice the kernel support (+ the search skin).
+
+    With open ends (``open_ends_ndim`` the dimension, 0 for none), the outermost particles
+    see a half space, so their h grows by up to 2^(1/ndim) over the lattice value, and the
+    periodic width must exceed twice their search radius too.
+    """
+    grow = 2.0 ** (1.0 / open_ends_ndim) if open_ends_ndim > 0 else 1.0
+    return int(math.ceil(2.0 * kernel_radius * hfact * 1.1 * grow)) + 1
 
 
 def tube(p, rho_left, rho_right, u_left, u_right, v_left, v_right):
@@ -65,10 +71,11 @@ def tube(p, rho_left, rho_right, u_left, u_right, v_left, v_right):
     dx_right = dx_left * (rho_left / rho_right) ** (1.0 / ndim)
     dx_max = max(dx_left, dx_right)
     nlayer = slab_layers(radius, p.hfact)
+    nwidth = slab_layers(radius, p.hfact, ndim)
     hi_t = [0.0, 0.0, 0.0]
     for axis, row in ((1, CLOSE_PACKED_DY), (2, CLOSE_PACKED_DZ)):
         if axis < ndim:
-            rows = p.layers if p.layers > 0 else int(math.ceil(nlayer / row))
+            rows = p.layers if p.layers > 0 else int(math.ceil(nwidth / row))
             hi_t[axis] = (rows + rows % 2) * row * dx_max
     lo_t = [0.0, 0.0, 0.0]
     width = hi_t[1] if ndim > 1 else 1.0

@@ -1,11 +1,21 @@
-"""Gas-dust physics: drag laws now; the two-fluid, one-fluid and super-particle schemes next.
+"""Gas-dust physics: drag laws, the two-fluid and the one-fluid (full and TVA) schemes.
 
 * :mod:`ashfall.physics.dust.drag` -- stopping times as pure compiled formulas (Epstein with
   the Kwok factor, Stokes/Newton with the piecewise drag coefficient, the automatic switch,
   constant K and constant t_s), their vectorised wrappers and the conversion of
   :class:`DragParams` to code units (:class:`DragConstants`);
 * :mod:`ashfall.physics.dust.params` -- :class:`DragParams`, the drag section of each dust
-  module's parameters.
+  module's parameters;
+* :mod:`ashfall.physics.dust.two_fluid` -- module ``dust_two_fluid`` (Laibe & Price 2012a,b):
+  pairwise drag between gas and dust particles, explicit or implicit;
+* :mod:`ashfall.physics.dust.one_fluid` -- module ``dust_one_fluid`` (Laibe & Price 2014;
+  Price & Laibe 2015): the mixture on one set of particles, full scheme or TVA;
+* :mod:`ashfall.physics.dust.superparticles` -- module ``dust_superparticles``: grains that
+  feel the drag of the gas interpolated at their position, optional back-reaction, exact
+  (exponential) drag update in Strang halves;
+* :mod:`ashfall.physics.dust.formulas` -- their pair formulas;
+  :mod:`ashfall.physics.dust.validation` -- the measurements of the tests and ``make
+  validate``.
 
 The theory and the equation numbers that the docstrings cite are in docs/dust.md; the exact
 reference solutions (dustybox, dustywave, dustyshock, dust diffusion, settling) are in

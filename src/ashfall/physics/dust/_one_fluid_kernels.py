@@ -1,0 +1,292 @@
+"""Compiled particle loops of the one-fluid dust module (gather form, race-free).
+
+Every particle carries the mixture (total density rho, barycentric velocity v, dust fraction
+eps = s^2/(1 + s^2), v_d - v_g); each ``prange`` iteration writes only row ``a``. The dust
+fraction fluxes carry the factor s_a s_b, so the pair terms of m eps are antisymmetric (dust
+mass conserved) and vanish where a particle has no dust (Ballabio et al. 2018, MNRAS 477,
+2766). Equation numbers are those of docs/dust.md (O1-O12).
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit, prange
+
+from ashfall.kernels._shapes import NORMS, RADII, kernel_shape
+from ashfall.neighbours._periodic import separation
+from ashfall.physics.dust.drag import stopping_time
+from ashfall.physics.dust.formulas import (
+    dust_fraction_from_s,
+    relaxation_weight,
+    s_from_dust_fraction,
+)
+
+SCHEME_FULL, SCHEME_TVA = 0, 1
+
+# |eps| below which a negative corrected eps is round-off rather than an overdrawn particle
+CLIP_ROUND_OFF = 1e-14
+# stopping time where there is no drag: the largest float (the NaN guard rejects inf)
+NO_DRAG = 1.7976931348623157e308
+
+
+@njit(parallel=True, cache=True)
+def mixture_kernel(
+    phase,
+    rho,
+    s,
+    delta_v,
+    sound_speed,
+    pressure,
+    law,
+    grain_size,
+    grain_density,
+    mean_free_path_column,
+    drag_coefficient,
+    fixed_stopping_time,
+    rescale_sound_speed,
+    eps,
+    stopping_time_out,
+):
+    """Dust fraction, gas pressure and stopping time of every particle (eqs. O2-O4).
+
+    eps = s^2/(1 + s^2); P_g = (1 - eps) P_hydro (the pressure hydro computed from the total
+    density, rescaled in place); t_s from the mixture's rho_g = (1 - eps) rho,
+    rho_d = eps rho and the gas sound speed (drag.py with the mixture density, Laibe & Price
+    2014a). With ``rescale_sound_speed`` the sound speed becomes the mixture's,
+    c_s sqrt(1 - eps) (the signal speed of the strongly coupled mixture, Laibe & Price 2014b).
+    """
+    for a in prange(rho.shape[0]):
+        if phase[a] != 0:
+            eps[a] = 0.0
+            stopping_time_out[a] = NO_DRAG
+            continue
+        e = dust_fraction_from_s(s[a])
+        eps[a] = e
+        cs_gas = sound_speed[a]
+        p_hydro = pressure[a]
+        gamma = rho[a] * cs_gas * cs_gas / p_hydro if p_hydro > 0.0 else 1.0
+        dv2 = delta_v[a, 0] ** 2 + delta_v[a, 1] ** 2 + delta_v[a, 2] ** 2
+        t_s = stopping_time(
+            law,
+            grain_size,
+            grain_density,
+            (1.0 - e) * rho[a],
+            e * rho[a],
+            cs_gas,
+            dv2,
+            gamma,
+            mean_free_path_column,
+            drag_coefficient,
+            fixed_stopping_time,
+        )
+        stopping_time_out[a] = t_s if t_s < NO_DRAG else NO_DRAG
+        pressure[a] = (1.0 - e) * p_hydro
+        if rescale_sound_speed:
+            sound_speed[a] = cs_gas * math.sqrt(1.0 - e)
+
+
+@njit(parallel=True, cache=True)
+def dust_rates_kernel(
+    phase,
+    x,
+    m,
+    rho,
+    h,
+    omega,
+    s,
+    eps,
+    pressure,
+    delta_v,
+    stopping_time,
+    indptr,
+    indices,
+    period,
+    kid,
+    ndim,
+    scheme,
+    ds_dt,
+    dust_mass_rate,
+    pressure_gradient,
+):
+    """ds/dt, the dust mass rate m d(eps)/dt and grad P_g of every particle.
+
+    Full one-fluid (Laibe & Price 2014b, MNRAS 440, 2147; in the s form of eq. O6):
+      d eps_a/dt = -s_a sum_b m_b s_b [(1-eps_a)^2 dv_a/(Omega_a rho_a) . grad_a W_ab(h_a)
+                                      + (1-eps_b)^2 dv_b/(Omega_b rho_b) . grad_a W_ab(h_b)],
+    the SPH form of -(1/rho) div(eps (1 - eps) rho dv) (eps(1-eps) = s^2 (1-eps)^2).
+    TVA (Price & Laibe 2015, MNRAS 451, 813; s form of Ballabio et al. 2018; eq. O9):
+      d eps_a/dt = -(s_a/rho_a) sum_b (m_b s_b/rho_b)(kappa_a + kappa_b)(P_a - P_b) Fbar_ab/r_ab,
+    kappa = (1 - eps) t_s, Fbar the mean of the two kernel gradients: -(1/rho) div(eps t_s
+    grad P). Both give ds_a/dt = (d eps_a/dt)/(2 s_a (1 - eps_a)^2), written without the
+    division, and m_a d eps_a/dt as a sum of antisymmetric pair terms (Sum = 0 to round-off).
+
+    ``pressure_gradient`` is grad P_g in the difference form
+    (1/Omega_a) sum_b (m_b/rho_b)(P_b - P_a) grad_a W_ab(h_a) (zero for uniform P; eq. O7).
+    """
+    n = x.shape[0]
+    radius = RADII[kid]
+    norm = NORMS[kid, ndim - 1]
+    for a in prange(n):
+        rate = 0.0
+        gx = 0.0
+        gy = 0.0
+        gz = 0.0
+        if phase[a] == 0:
+            ha = h[a]
+            grad_norm_a = norm / ha ** (ndim + 1)
+            one_minus_a = 1.0 - eps[a]
+            coef_a = one_minus_a * one_minus_a / (omega[a] * rho[a])
+            kappa_a = one_minus_a * stopping_time[a]
+            p_a = pressure[a]
+            for k in range(indptr[a], indptr[a + 1]):
+                b = indices[k]
+                if phase[b] != 0:
+                    continue
+                dx, dy, dz, r2 = separation(x, a, b, period)
+                if r2 == 0.0:
+                    continue
+                r = math.sqrt(r2)
+                hb = h[b]
+                qa = r / ha
+                qb = r / hb
+                if qa >= radius and qb >= radius:
+                    continue
+                _, dfa = kernel_shape(qa, kid, ndim)
+                _, dfb = kernel_shape(qb, kid, ndim)
+                f_a = grad_norm_a * dfa
+                f_b = norm / hb ** (ndim + 1) * dfb
+                r_inv = 1.0 / r
+                rx = dx * r_inv
+                ry = dy * r_inv
+                rz = dz * r_inv
+                vol_b = m[b] / rho[b]
+                dp = pressure[b] - p_a
+                gx += vol_b * dp * f_a * rx
+                gy += vol_b * dp * f_a * ry
+                gz += vol_b * dp * f_a * rz
+                if scheme == SCHEME_FULL:
+                    one_minus_b = 1.0 - eps[b]
+                    coef_b = one_minus_b * one_minus_b / (omega[b] * rho[b])
+                    proj_a = delta_v[a, 0] * rx + delta_v[a, 1] * ry + delta_v[a, 2] * rz
+                    proj_b = delta_v[b, 0] * rx + delta_v[b, 1] * ry + delta_v[b, 2] * rz
+                    rate -= m[b] * s[b] * (coef_a * proj_a * f_a + coef_b * proj_b * f_b)
+                else:
+                    kappa_b = (1.0 - eps[b]) * stopping_time[b]
+                    rate += (
+                        vol_b * s[b] * (kappa_a + kappa_b) * dp * 0.5 * (f_a + f_b) * r_inv
+                    ) / rho[a]
+            inv_omega = 1.0 / omega[a]
+            gx *= inv_omega
+            gy *= inv_omega
+            gz *= inv_omega
+            # rate is d eps_a/dt / s_a; ds/dt = rate / (2 (1 - eps_a)^2)
+            ds_dt[a] = 0.5 * rate / (one_minus_a * one_minus_a)
+            dust_mass_rate[a] = m[a] * s[a] * rate
+        else:
+            ds_dt[a] = 0.0
+            dust_mass_rate[a] = 0.0
+        pressure_gradient[a, 0] = gx
+        pressure_gradient[a, 1] = gy
+        pressure_gradient[a, 2] = gz
+
+
+@njit(parallel=True, cache=True)
+def predict_delta_v_kernel(delta_v, source, stopping_time, dt, out):
+    """dv after dt with the source held: dv e^{-dt/t_s} + S t_s (1 - e^{-dt/t_s}) (eq. O10)."""
+    for a in prange(delta_v.shape[0]):
+        t_s = stopping_time[a]
+        if not t_s < NO_DRAG:
+            for i in range(3):
+                out[a, i] = delta_v[a, i] + dt * source[a, i]
+            continue
+        rate = 1.0 / t_s if t_s > 0.0 else math.inf
+        if rate < math.inf:
+            w = relaxation_weight(dt, rate)
+            decay = 1.0 - w * rate
+        else:
+            w = 0.0
+            decay = 0.0
+        for i in range(3):
+            # S t_s (1 - e^-x) = S w; with t_s = 0 the terminal velocity is S t_s = 0
+            out[a, i] = delta_v[a, i] * decay + source[a, i] * w
+
+
+@njit(parallel=True, cache=True)
+def relax_delta_v_kernel(
+    active, delta_v, source_old, source_new, stopping_time, eps, dt, delta_v_out, heat
+):
+    """dv over one step by the second-order exponential integrator (ETD2; eq. O10).
+
+    d(dv)/dt = -dv/t_s + S(t), S linear in t between S_old and S_new:
+      dv' = dv e^{-x} + S_old t_s (1 - e^{-x}) + (S_new - S_old) t_s [1 - t_s (1 - e^{-x})/dt],
+    x = dt/t_s (Cox & Matthews 2002, J. Comput. Phys. 176, 430, eq. 22). Exact for a
+    dustybox (S = 0), the trapezoidal rule for dt << t_s and the terminal velocity
+    dv = t_s S_new for dt >> t_s, so the drag sets no time-step limit. ``heat`` is the drag
+    heating of the gas over the step, (eps/t_s) int dv^2 dt per unit gas mass
+    (eps dv^2/t_s; Laibe & Price 2014a), integrated along the relaxation towards t_s S_new.
+    """
+    for a in prange(delta_v.shape[0]):
+        if not active[a]:
+            for i in range(3):
+                delta_v_out[a, i] = delta_v[a, i]
+            heat[a] = 0.0
+            continue
+        t_s = stopping_time[a]
+        if not t_s < NO_DRAG:
+            for i in range(3):
+                delta_v_out[a, i] = delta_v[a, i] + 0.5 * dt * (source_old[a, i] + source_new[a, i])
+            heat[a] = 0.0
+            continue
+        if t_s > 0.0:
+            rate = 1.0 / t_s
+            w = relaxation_weight(dt, rate)  # t_s (1 - e^-x)
+            decay = 1.0 - w * rate  # e^-x
+            ramp = t_s * (1.0 - w / dt)
+            w2 = relaxation_weight(dt, 2.0 * rate)  # t_s (1 - e^-2x) / 2
+        else:
+            rate = math.inf
+            w = 0.0
+            decay = 0.0
+            ramp = 0.0
+            w2 = 0.0
+        q = 0.0
+        for i in range(3):
+            start = delta_v[a, i]
+            terminal = t_s * source_new[a, i]
+            delta_v_out[a, i] = (
+                start * decay + source_old[a, i] * w + (source_new[a, i] - source_old[a, i]) * ramp
+            )
+            # int_0^dt (terminal + (start - terminal) e^{-t/t_s})^2 dt
+            gap = start - terminal
+            q += terminal * terminal * dt + 2.0 * terminal * gap * w + gap * gap * w2
+        heat[a] = eps[a] * q * rate if rate < math.inf else 0.0
+
+
+@njit(parallel=True, cache=True)
+def correct_dust_fraction_kernel(active, m, eps_old, rate_old, rate_new, dt, eps_out, s_out):
+    """eps' = eps + (dt/2m)(m deps/dt|old + m deps/dt|new), then s' = s(eps') (eq. O11).
+
+    The conservative corrector: the pair terms of m d(eps)/dt are antisymmetric, so Sum m eps
+    is conserved to round-off. Returns the number of particles clipped at eps = 0 (where the
+    explicit step would have removed more dust than the particle holds; the only loss of
+    conservation) and at 1.
+    """
+    clipped = 0
+    for a in prange(m.shape[0]):
+        if not active[a]:
+            eps_out[a] = eps_old[a]
+            s_out[a] = s_from_dust_fraction(eps_old[a])
+            continue
+        e = eps_old[a] + 0.5 * dt * (rate_old[a] + rate_new[a]) / m[a]
+        if e < 0.0:
+            # a dust-free particle lands at -1e-20 or so by round-off: not worth counting
+            if e < -CLIP_ROUND_OFF:
+                clipped += 1
+            e = 0.0
+        elif e >= 1.0:
+            e = 1.0 - 1e-15
+            clipped += 1
+        eps_out[a] = e
+        s_out[a] = s_from_dust_fraction(e)
+    return clipped

@@ -1,0 +1,197 @@
+"""Pair and particle formulas of the dust schemes, each citing its source.
+
+Pure functions of numbers, inlined into the compiled loops of ``_two_fluid_kernels`` and
+``_one_fluid_kernels``; with ``NUMBA_DISABLE_JIT=1`` they run as plain Python. Equation numbers
+(T1-T9 two-fluid, O1-O12 one-fluid) are those of docs/dust.md.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import numpy as np
+from numba import njit
+
+from ashfall.kernels._shapes import RADII, kernel_shape
+from ashfall.physics.dust.drag import stopping_time
+
+# Below this rate dt the exponential weights are summed as series: the closed forms lose
+# about eps/x of their precision.
+_SERIES_X = 1e-4
+
+
+# --------------------------------------------------------------------------------------------
+# The drag kernel (two-fluid)
+# --------------------------------------------------------------------------------------------
+
+
+@njit(inline="always", cache=True)
+def drag_kernel_shape(q, kid, ndim):
+    """Shape of the double-hump drag kernel, f_D(q) = q^2 f(q) (eq. T2).
+
+    Laibe & Price (2012a, MNRAS 420, 2345, sec. 3): the drag between a gas and a dust particle
+    is weighted by a kernel D with D(0) = 0, whose normalisation (eq. T3) is not that of W;
+    the double-hump q^2 f(q) built on the bell-shaped kernel f is more accurate than f itself.
+    """
+    f, _ = kernel_shape(q, kid, ndim)
+    return q * q * f
+
+
+def _shape_moment(kid: int, ndim: int, power: int) -> float:
+    """int_0^R q^power f(q) dq by Gauss-Legendre quadrature on each polynomial piece."""
+    nodes, weights = np.polynomial.legendre.leggauss(24)
+    radius = float(RADII[kid])
+    # the B-splines are piecewise polynomials with knots at the integers: integrate per piece
+    breaks = np.arange(0.0, radius + 0.5)
+    total = 0.0
+    for lo, hi in zip(breaks[:-1], breaks[1:], strict=True):
+        q = 0.5 * (hi - lo) * nodes + 0.5 * (hi + lo)
+        f = np.array([kernel_shape(qi, kid, ndim)[0] for qi in q])
+        total += 0.5 * (hi - lo) * float(np.sum(weights * q**power * f))
+    return total
+
+
+@functools.cache
+def drag_kernel_norm(kid: int, ndim: int) -> float:
+    """C_D of D(r, h) = C_D q^2 f(q) / h^ndim, such that int D dV = 1 (eq. T3).
+
+    With that, nu sum_j (m_j/rho_j) r_hat^alpha r_hat^beta D_aj ~ delta^alpha beta, the
+    condition of Laibe & Price (2012a) that makes the pair drag of a uniform mixture equal
+    K (v_d - v_g) per unit volume: an isotropic kernel has int r_hat^a r_hat^b D dV =
+    delta^ab/nu times int D dV.
+    """
+    # surface of the unit sphere in ndim dimensions times int q^(ndim-1) q^2 f(q) dq
+    surface = {1: 2.0, 2: 2.0 * math.pi, 3: 4.0 * math.pi}[ndim]
+    return 1.0 / (surface * _shape_moment(kid, ndim, ndim + 1))
+
+
+# --------------------------------------------------------------------------------------------
+# The gas state and the stopping time of a pair (two-fluid)
+# --------------------------------------------------------------------------------------------
+
+
+@njit(inline="always", cache=True)
+def gas_adiabatic_index(rho, pressure, sound_speed):
+    """gamma = rho c_s^2 / P: the index that relates c_s to the thermal speed (eq. D2).
+
+    Equal to the adiabatic index for an adiabatic gas (c_s^2 = gamma P/rho) and to 1 for an
+    isothermal or barotropic gas (c_s^2 = P/rho), so the drag needs no copy of the hydro
+    parameters. 1 where there is no pressure.
+    """
+    if pressure <= 0.0:
+        return 1.0
+    return rho * sound_speed * sound_speed / pressure
+
+
+@njit(inline="always", cache=True)
+def pair_stopping_time(
+    law,
+    grain_size,
+    grain_density,
+    rho_gas,
+    rho_dust,
+    sound_speed,
+    pressure,
+    dv2,
+    mean_free_path_column,
+    drag_coefficient,
+    fixed_stopping_time,
+):
+    """Stopping time t_s of one gas-dust pair from the gas particle's state (eq. T1).
+
+    t_s = rho_g rho_d / (K rho) with rho = rho_a + rho_j the two particles' densities
+    (Laibe & Price 2012a; Phantom's ``get_ts`` called in the force loop), the drag law of
+    :func:`ashfall.physics.dust.drag.stopping_time_and_regime` evaluated with the gas
+    particle's sound speed and the pair's |v_a - v_j|^2 (for the Kwok and Stokes terms).
+    """
+    gamma = gas_adiabatic_index(rho_gas, pressure, sound_speed)
+    return stopping_time(
+        law,
+        grain_size,
+        grain_density,
+        rho_gas,
+        rho_dust,
+        sound_speed,
+        dv2,
+        gamma,
+        mean_free_path_column,
+        drag_coefficient,
+        fixed_stopping_time,
+    )
+
+
+@njit(inline="always", cache=True)
+def pair_drag_weight(m_other, drag_kernel, t_s, rho_gas, rho_dust):
+    """m_b D_ab / (t_s (rho_g + rho_d)) = m_b K_ab D_ab / (rho_a rho_b) (eqs. T4-T6).
+
+    The factor common to the gas and the dust equation of the pair (Laibe & Price 2012a);
+    zero where there is no drag (t_s infinite).
+    """
+    if not t_s < math.inf:
+        return 0.0
+    return m_other * drag_kernel / (t_s * (rho_gas + rho_dust))
+
+
+@njit(inline="always", cache=True)
+def relaxation_weight(dt, rate):
+    """(1 - exp(-rate dt)) / rate, the drag impulse per unit rate over dt (eq. T8).
+
+    dt for rate -> 0 (the explicit Euler step) and 1/rate for rate dt -> infinity (full
+    relaxation), never more: the bound that makes the pairwise implicit update stable.
+    """
+    x = rate * dt
+    if x < _SERIES_X:
+        return dt * (1.0 - 0.5 * x + x * x / 6.0)
+    return -math.expm1(-x) / rate
+
+
+@njit(inline="always", cache=True)
+def projected_slope(grad_v, a, dx, dy, dz, rx, ry, rz):
+    """r_ab . grad(v . r_hat)_a: the change of the pair-projected velocity of particle a across
+    the separation r_ab (eq. T10; Price & Laibe 2020, MNRAS 495, 3929)."""
+    return (
+        dx * (rx * grad_v[a, 0] + ry * grad_v[a, 3] + rz * grad_v[a, 6])
+        + dy * (rx * grad_v[a, 1] + ry * grad_v[a, 4] + rz * grad_v[a, 7])
+        + dz * (rx * grad_v[a, 2] + ry * grad_v[a, 5] + rz * grad_v[a, 8])
+    )
+
+
+@njit(inline="always", cache=True)
+def limited_slope(slope_a, slope_b):
+    """Van Leer's monotonised central limiter of the two particles' slopes (eq. T10).
+
+    sign(s_a) min(|s_a + s_b|/2, 2|s_a|, 2|s_b|) where the slopes agree in sign, else 0
+    (Price & Laibe 2020, MNRAS 495, 3929, as in Phantom's ``slope_limiter``): the
+    reconstructed relative velocity v_ab . r_hat - limited slope is that at the pair's
+    midpoint, free of the part of v_a - v_b that only reflects the velocity gradient across
+    the kernel (the cause of the over-damping when h > c_s t_s).
+    """
+    if slope_a * slope_b <= 0.0:
+        return 0.0
+    mean = abs(0.5 * (slope_a + slope_b))
+    bound = 2.0 * min(abs(slope_a), abs(slope_b))
+    return math.copysign(min(mean, bound), slope_a)
+
+
+# --------------------------------------------------------------------------------------------
+# One-fluid mixture
+# --------------------------------------------------------------------------------------------
+
+
+@njit(inline="always", cache=True)
+def dust_fraction_from_s(s):
+    """eps = s^2 / (1 + s^2), the inverse of s = sqrt(eps/(1 - eps)) (eq. O2).
+
+    Ballabio et al. (2018, MNRAS 477, 2766): any real s gives 0 <= eps < 1.
+    """
+    s2 = s * s
+    return s2 / (1.0 + s2)
+
+
+@njit(inline="always", cache=True)
+def s_from_dust_fraction(eps):
+    """s = sqrt(eps / (1 - eps)) (eq. O2; Ballabio et al. 2018)."""
+    if eps <= 0.0:
+        return 0.0
+    return math.sqrt(eps / (1.0 - eps))

@@ -1,0 +1,426 @@
+"""One-fluid dust: the gas-dust mixture on one set of particles (Laibe & Price 2014a,b; Price &
+Laibe 2015).
+
+Every particle carries the mixture: total density rho (the SPH density, interface.md),
+barycentric velocity v, the dust fraction eps = rho_d/rho and, in the full scheme, the
+relative velocity dv = v_d - v_g. Two schemes (``scheme``):
+
+* ``full`` -- LP14: eps and dv evolve (docs/dust.md eqs. O5-O8, to first order in dv: the
+  anisotropic stress div(eps(1-eps) rho dv dv), (dv.grad)v and grad((2eps-1)dv^2)/2 are
+  dropped, as Tsukamoto et al. 2021 do; they are second order in the perturbations); dv is
+  advanced by an exponential integrator after each step (:meth:`OneFluidDust.implicit_update`),
+  so the drag sets no time-step limit and gives the terminal velocity for t_s << dt;
+* ``tva`` -- PL15: dv = t_s grad P_g/rho_g is not evolved; eps diffuses (eq. O9), with the
+  explicit diffusion time-step limit of PL15.
+
+The evolved variable is s = sqrt(eps/(1 - eps)) (Ballabio et al. 2018, MNRAS 477, 2766): the
+leapfrog's predicted state has eps = s^2/(1 + s^2) in [0, 1) whatever s is, and the pair fluxes
+carry s_a s_b, so they vanish where a particle has no dust. The end of each step corrects eps
+conservatively (eq. O11): eps' = eps + (dt/2)(deps/dt|t + deps/dt|t+dt) with the dust
+mass rates of both evaluations, whose pair terms are antisymmetric, so Sum m eps is conserved
+to round-off (except where a particle would go negative; it is clipped at 0 and counted in
+``last_update``).
+
+Coupling with hydro (the one place this module touches hydro's fields)
+--------------------------------------------------------------------
+``prepare`` runs after hydro's. Hydro computes P_hydro(rho, u) and c_s from the *total*
+density; this module then rescales, in place:
+
+* ``state["pressure"]`` to the gas pressure P_g = (1 - eps) P_hydro (isothermal:
+  c_s^2 rho_g; adiabatic: (gamma - 1) rho_g u with u the gas's specific internal energy), so
+  that hydro's force -grad P_g/rho acts on the barycentric velocity (eq. O5);
+* ``state["sound_speed"]`` (``tva`` only) to the mixture's c_s sqrt(1 - eps), the signal speed
+  of the coupled mixture; the full scheme keeps the gas's c_s (the fastest wave when the
+  coupling is weak).
+
+And in ``compute_derivatives``, which runs after hydro's, it divides hydro's du/dt by
+(1 - eps): hydro's energy equation, written per unit mixture mass with P_g, becomes the gas's,
+du/dt = -(P_g/rho_g) div v (plus the viscous heating, all of which goes into the gas). Both
+are exact when hydro is the only module before this one that adds to du/dt (the setups list
+the dust modules right after hydro). The engine change that would remove this coupling is
+a per-particle gas-mass fraction read by hydro (see docs/dust.md, "Engine coupling").
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ashfall.config.spec import param
+from ashfall.physics.base import PhysicsModule
+from ashfall.physics.dust import _one_fluid_kernels as _kernels
+from ashfall.physics.dust._one_fluid_kernels import NO_DRAG
+from ashfall.physics.dust.drag import DragConstants
+from ashfall.physics.dust.params import DragParams
+from ashfall.registry import register_physics
+from ashfall.state.particles import FieldSpec
+
+SCHEMES = ("full", "tva")
+_OWNER = "dust_one_fluid"
+
+
+DUST_FRACTION = FieldSpec("dust_fraction", 1, {}, _OWNER, "Dust fraction eps = rho_d/rho")
+DUST_S = FieldSpec(
+    "dust_fraction_s",
+    1,
+    {},
+    _OWNER,
+    "Evolved dust variable s = sqrt(eps/(1 - eps)) (Ballabio et al. 2018)",
+    evolved=True,
+)
+DELTA_V = FieldSpec(
+    "dust_velocity_difference", 3, {"L": 1, "t": -1}, _OWNER, "Dust-gas velocity v_d - v_g"
+)
+STOPPING_TIME = FieldSpec(
+    "stopping_time", 1, {"t": 1}, _OWNER, "Stopping time t_s = eps (1 - eps) rho / K"
+)
+DUST_MASS_RATE = FieldSpec(
+    "dust_mass_rate", 1, {"M": 1, "t": -1}, _OWNER, "m d(eps)/dt at the latest evaluation"
+)
+DUST_MASS_RATE_OLD = FieldSpec(
+    "dust_mass_rate_previous", 1, {"M": 1, "t": -1}, _OWNER, "m d(eps)/dt one evaluation before"
+)
+DV_SOURCE = FieldSpec(
+    "delta_v_source",
+    3,
+    {"L": 1, "t": -2},
+    _OWNER,
+    "grad P_g/rho_g, the source of d(v_d - v_g)/dt at the latest evaluation",
+)
+DV_SOURCE_OLD = FieldSpec(
+    "delta_v_source_previous",
+    3,
+    {"L": 1, "t": -2},
+    _OWNER,
+    "grad P_g/rho_g one evaluation before",
+)
+
+
+@dataclass(frozen=True)
+class OneFluidDustParams(DragParams):
+    """Drag law (the fields of DragParams), scheme and time-step factors of the one-fluid dust
+    (config section ``[dust_one_fluid]``)."""
+
+    scheme: str = param(
+        "full",
+        "full: evolve eps and v_d - v_g (LP14); tva: terminal velocity approximation (PL15)",
+        choices=SCHEMES,
+    )
+    diffusion_factor: float = param(
+        0.3,
+        "tva: dt <= diffusion_factor h^2/(eps t_s c_s^2) (PL15)",
+        lo=0.0,
+        hi=1.0,
+        lo_open=True,
+    )
+    drift_factor: float = param(
+        0.3, "full: dt <= drift_factor h/|v_d - v_g|", lo=0.0, hi=1.0, lo_open=True
+    )
+    freeze_gas: bool = param(
+        False,
+        "test switch: zero the mixture's acceleration and du/dt so that positions, velocities "
+        "and the total density stay fixed and only eps evolves (PL15's dust diffusion test)",
+    )
+    active: bool = param(
+        True,
+        "false turns the module off (a setup that offers both dust schemes lists both "
+        "modules and switches off the one its method does not use)",
+    )
+
+
+@dataclass(frozen=True)
+class OneFluidReport:
+    """What the last end-of-step update did (for logs and tests)."""
+
+    dt: float
+    clipped: int
+    dust_mass: float
+
+
+def mixture_fields(state, dust_fraction, delta_v=None) -> None:
+    """Give a new particle set its one-fluid dust fields (for setups).
+
+    Parameters
+    ----------
+    state : ParticleState
+        Particles carrying the mixture (total density).
+    dust_fraction : array_like (n,)
+        eps, in [0, 1).
+    delta_v : array_like (n, 3), optional
+        v_d - v_g (zero if not given).
+    """
+    eps = np.asarray(dust_fraction, dtype=np.float64)
+    if np.any(eps < 0.0) or np.any(eps >= 1.0):
+        raise ValueError("dust fraction must lie in [0, 1)")
+    state.add_field(DUST_FRACTION, eps)
+    state.add_field(DUST_S, np.sqrt(eps / (1.0 - eps)))
+    state.add_field(DELTA_V, 0.0 if delta_v is None else np.asarray(delta_v, dtype=np.float64))
+
+
+@register_physics("dust_one_fluid")
+class OneFluidDust(PhysicsModule):
+    """One-fluid gas-dust mixture (Laibe & Price 2014a, MNRAS 440, 2136; 2014b, MNRAS 440,
+    2147) and its terminal-velocity approximation (Price & Laibe 2015, MNRAS 451, 813).
+
+    Owns dust_fraction (eps, output, updated at the end of each step), dust_fraction_s
+    (evolved), dust_velocity_difference (evolved by the exponential integrator in the full
+    scheme, t_s grad P_g/rho_g in the TVA), stopping_time and four work fields (the dust mass
+    rates and dv sources of the last two evaluations) that the end-of-step update needs.
+    Rescales hydro's pressure (and, for the TVA, sound speed) and du/dt: see the module
+    docstring.
+    """
+
+    Params = OneFluidDustParams
+    requires = ("hydro",)
+
+    def __init__(self, params: OneFluidDustParams, *, ndim, kernel, units):
+        super().__init__(params, ndim=ndim, kernel=kernel, units=units)
+        self.drag = DragConstants.from_params(params, units)
+        self.tva = params.scheme == "tva"
+        self.scheme_id = _kernels.SCHEME_TVA if self.tva else _kernels.SCHEME_FULL
+        self.last_update: OneFluidReport | None = None
+        # dt of the last step: compute_derivatives predicts dv to the end of the step it is
+        # called in with it (the engine passes no dt there; see docs/dust.md)
+        self._dt_hint = 0.0
+
+    # --- fields -----------------------------------------------------------------------------
+    def fields(self):
+        if not self.params.active:
+            return ()
+        return (
+            DUST_FRACTION,
+            DUST_S,
+            DELTA_V,
+            STOPPING_TIME,
+            DUST_MASS_RATE,
+            DUST_MASS_RATE_OLD,
+            DV_SOURCE,
+            DV_SOURCE_OLD,
+        )
+
+    def initialise(self, state):
+        if not self.params.active:
+            return
+        if DUST_FRACTION.name not in state.fields:
+            mixture_fields(state, np.zeros(state.n))
+        if DUST_S.name not in state.fields:
+            eps = state["dust_fraction"]
+            state.add_field(DUST_S, np.sqrt(eps / (1.0 - eps)))
+        if DELTA_V.name not in state.fields:
+            state.add_field(DELTA_V, 0.0)
+        for spec, value in (
+            (STOPPING_TIME, NO_DRAG),
+            (DUST_MASS_RATE, 0.0),
+            (DUST_MASS_RATE_OLD, 0.0),
+            (DV_SOURCE, 0.0),
+            (DV_SOURCE_OLD, 0.0),
+        ):
+            if spec.name not in state.fields:
+                state.add_field(spec, value)
+
+    # --- the step ------------------------------------------------------------------------------
+    def prepare(self, state):
+        if not self.params.active:
+            return
+        d = self.drag
+        _kernels.mixture_kernel(
+            state.phase(),
+            state.rho,
+            state["dust_fraction_s"],
+            state["dust_velocity_difference"],
+            state["sound_speed"],
+            state["pressure"],
+            d.law,
+            d.grain_size,
+            d.grain_density,
+            d.mean_free_path_column,
+            d.drag_coefficient,
+            d.fixed_stopping_time,
+            self.tva,
+            # eps of the evaluated (predicted) state; the field dust_fraction keeps eps at
+            # the start of the step for the conservative corrector
+            np.empty(state.n),
+            state["stopping_time"],
+        )
+
+    def dust_rates(self, state, nbrs, box, delta_v=None):
+        """ds/dt, m d(eps)/dt and grad P_g at the current state (eqs. O6-O9).
+
+        Parameters
+        ----------
+        delta_v : ndarray (n, 3), optional
+            v_d - v_g to use in the full scheme's flux (default: the field).
+
+        Returns
+        -------
+        ds_dt, dust_mass_rate : ndarray (n,)
+        pressure_gradient : ndarray (n, 3)
+        """
+        n = state.n
+        eps = _eps_of_s(state["dust_fraction_s"])
+        ds_dt = np.empty(n)
+        dust_mass_rate = np.empty(n)
+        grad_p = np.empty((n, 3))
+        _kernels.dust_rates_kernel(
+            state.phase(),
+            state.x,
+            state.m,
+            state.rho,
+            state.h,
+            state.omega,
+            state["dust_fraction_s"],
+            eps,
+            state["pressure"],
+            state["dust_velocity_difference"] if delta_v is None else delta_v,
+            state["stopping_time"],
+            nbrs.indptr,
+            nbrs.indices,
+            box.period_array(),
+            self.kernel.kid,
+            self.ndim,
+            self.scheme_id,
+            ds_dt,
+            dust_mass_rate,
+            grad_p,
+        )
+        return ds_dt, dust_mass_rate, grad_p
+
+    def compute_derivatives(self, state, nbrs, box, derivs):
+        if not self.params.active:
+            return
+        gas = state.phase() == 0
+        eps = _eps_of_s(state["dust_fraction_s"])
+        one_minus = np.where(gas, 1.0 - eps, 1.0)
+        # hydro's du/dt is per unit mixture mass; the gas holds all of it
+        derivs.dudt[gas] /= one_minus[gas]
+        if self.tva:
+            source = None
+        else:
+            # the force that hydro put on the mixture acts on the gas alone: with
+            # d(dv)/dt = -a_hydro/(1 - eps), v_d = v + (1 - eps) dv feels no pressure force at
+            # all, exactly, and v_g = v - eps dv feels a_hydro/(1 - eps) = -grad P_g/rho_g
+            source = -derivs.a / one_minus[:, None]
+        if self.params.freeze_gas:
+            derivs.a[:] = 0.0
+            derivs.dudt[:] = 0.0
+        delta_v = None
+        if not self.tva and self._dt_hint > 0.0:
+            # dv predicted to the time of this evaluation, so that the flux is centred
+            delta_v = np.empty_like(state["dust_velocity_difference"])
+            _kernels.predict_delta_v_kernel(
+                state["dust_velocity_difference"],
+                state["delta_v_source"],
+                state["stopping_time"],
+                self._dt_hint,
+                delta_v,
+            )
+        ds_dt, dust_mass_rate, grad_p = self.dust_rates(state, nbrs, box, delta_v)
+        state["dust_mass_rate_previous"][:] = state["dust_mass_rate"]
+        state["dust_mass_rate"][:] = dust_mass_rate
+        derivs.rate("dust_fraction_s", (state.n,))[:] += ds_dt
+        if source is None:
+            # TVA: dv = t_s grad P_g / rho_g (Price & Laibe 2015)
+            rho_gas = one_minus * np.where(state.rho > 0.0, state.rho, 1.0)
+            source = grad_p / rho_gas[:, None]
+        state["delta_v_source_previous"][:] = state["delta_v_source"]
+        state["delta_v_source"][:] = source
+        if self.tva:
+            t_s = state["stopping_time"]
+            state["dust_velocity_difference"][:] = np.where(
+                (t_s < NO_DRAG)[:, None], t_s[:, None] * source, 0.0
+            )
+
+    def timestep(self, state, derivs):
+        if not self.params.active:
+            return math.inf
+        active = state.active_mask() & (state.phase() == 0)
+        if not active.any():
+            return math.inf
+        h = state.h[active]
+        eps = state["dust_fraction"][active]
+        if self.tva:
+            t_s = state["stopping_time"][active]
+            cs = state["sound_speed"][active] / np.sqrt(1.0 - eps)
+            diffusivity = eps * np.where(t_s < NO_DRAG, t_s, 0.0) * cs * cs
+            with np.errstate(divide="ignore"):
+                dt = np.where(diffusivity > 0.0, h * h / diffusivity, np.inf)
+            return float(self.params.diffusion_factor * dt.min())
+        speed = np.sqrt(np.sum(state["dust_velocity_difference"][active] ** 2, axis=1))
+        with np.errstate(divide="ignore"):
+            dt = np.where(speed > 0.0, h / speed, np.inf)
+        return float(self.params.drift_factor * dt.min())
+
+    def implicit_update(self, state, nbrs, box, dt):
+        """End of a step: conservative eps corrector (eq. O11) and, in the full scheme, the
+        exponential (ETD2) update of v_d - v_g with its drag heating (eq. O10)."""
+        if not self.params.active or dt <= 0.0:
+            return
+        active = state.active_mask() & (state.phase() == 0)
+        eps_new = np.empty(state.n)
+        s_new = np.empty(state.n)
+        clipped = _kernels.correct_dust_fraction_kernel(
+            active,
+            state.m,
+            state["dust_fraction"],
+            state["dust_mass_rate_previous"],
+            state["dust_mass_rate"],
+            float(dt),
+            eps_new,
+            s_new,
+        )
+        if not self.tva:
+            delta_v = np.empty_like(state["dust_velocity_difference"])
+            heat = np.empty(state.n)
+            # the drag heats with the dust fraction of the step's evaluation
+            eps_mid = _eps_of_s(state["dust_fraction_s"])
+            _kernels.relax_delta_v_kernel(
+                active,
+                state["dust_velocity_difference"],
+                state["delta_v_source_previous"],
+                state["delta_v_source"],
+                state["stopping_time"],
+                eps_mid,
+                float(dt),
+                delta_v,
+                heat,
+            )
+            state["dust_velocity_difference"][:] = delta_v
+            if not self.params.freeze_gas:
+                state.u[active] += heat[active]
+        state["dust_fraction"][:] = eps_new
+        state["dust_fraction_s"][:] = s_new
+        self._dt_hint = float(dt)
+        self.last_update = OneFluidReport(float(dt), int(clipped), float(np.sum(state.m * eps_new)))
+
+    def energies(self, state):
+        if not self.params.active:
+            return {}
+        # E = sum m [v^2/2 + eps (1 - eps) dv^2/2 + (1 - eps) u] (Laibe & Price 2014a): the
+        # relative motion's kinetic energy, and minus the part of sum m u that is dust mass
+        eps = state["dust_fraction"]
+        dv2 = np.sum(state["dust_velocity_difference"] ** 2, axis=1)
+        return {
+            "dust_relative_kinetic": float(0.5 * np.sum(state.m * eps * (1.0 - eps) * dv2)),
+            "dust_thermal_correction": float(-np.sum(state.m * eps * state.u)),
+        }
+
+    def policy(self):
+        return {self.name: int(self.params.active)}
+
+    def scheme_attributes(self):
+        if not self.params.active:
+            return {}
+        p = self.params
+        name = "One-fluid (Laibe & Price 2014)" if not self.tva else "TVA (Price & Laibe 2015)"
+        return {
+            "Dust scheme": name,
+            "Dust drag law": p.law,
+            "Dust evolved variable": "s = sqrt(eps/(1-eps)) (Ballabio et al. 2018)",
+        }
+
+
+def _eps_of_s(s: np.ndarray) -> np.ndarray:
+    s2 = s * s
+    return s2 / (1.0 + s2)

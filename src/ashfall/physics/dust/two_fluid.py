@@ -1,0 +1,356 @@
+"""Two-fluid dust: gas and dust particles coupled by pairwise drag (Laibe & Price 2012a,b).
+
+A two-fluid run holds gas particles (``ptype`` 0, and boundary particles, which count as gas)
+and dust particles (``ptype`` 1) in one :class:`~ashfall.state.ParticleState` with one mixed
+neighbour list. The engine already gives each phase its own density and smoothing length
+(the density sum runs over the particle's own phase) and hydro's pressure forces act between
+gas particles only; this module adds what couples the phases: the drag between every
+gas-dust pair, weighted by the double-hump drag kernel D(r, h_gas) (docs/dust.md eqs. T1-T6),
+and the drag heating of the gas.
+
+Two integrators (``integrator``):
+
+* ``explicit`` -- the drag accelerations and heating go into ``derivs`` and the leapfrog
+  integrates them with the pressure forces; :meth:`TwoFluidDust.timestep` then limits
+  dt <= ``drag_factor`` * min t_s;
+* ``implicit`` -- nothing is added to ``derivs``; after the leapfrog's final kick,
+  :meth:`TwoFluidDust.implicit_update` applies one step of pairwise exponentially relaxed
+  drag impulses (eqs. T7-T9), exact for a uniform mixture, dissipative and momentum- and
+  energy-conserving for any dt, so strong drag (t_s << dt) sets no time-step limit.
+
+The module reads hydro's ``pressure`` and ``sound_speed`` (for the stopping time of each
+pair, from the gas particle's state) and writes none of hydro's fields.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ashfall.config.spec import param
+from ashfall.physics.base import PhysicsModule
+from ashfall.physics.dust import _two_fluid_kernels as _kernels
+from ashfall.physics.dust.drag import DRAG_CONSTANT_K, DRAG_CONSTANT_TS, DragConstants
+from ashfall.physics.dust.formulas import drag_kernel_norm
+from ashfall.physics.dust.params import DragParams
+from ashfall.registry import register_physics
+from ashfall.state.particles import PARTICLE_TYPES, FieldSpec
+
+INTEGRATORS = ("explicit", "implicit")
+NORMALISATIONS = ("local", "kernel")
+RECONSTRUCTIONS = ("mc", "none")
+
+#: stopping_time of a particle without any drag pair: the largest float, since the engine's
+#: NaN guard rejects inf.
+NO_DRAG = float(np.finfo(np.float64).max)
+# stands in for the velocity gradient where the reconstruction is off (never read)
+_NO_GRADIENT = np.zeros((1, 9))
+
+STOPPING_TIME = FieldSpec(
+    "stopping_time",
+    1,
+    {"t": 1},
+    "dust_two_fluid",
+    "Shortest gas-dust stopping time t_s over the particle's drag pairs (max float: no pair)",
+)
+
+
+@dataclass(frozen=True)
+class TwoFluidDustParams(DragParams):
+    """Drag law (the fields of :class:`~ashfall.physics.dust.params.DragParams`), integrator
+    and time-step factor of the two-fluid scheme (config section ``[dust_two_fluid]``)."""
+
+    integrator: str = param(
+        "implicit",
+        "explicit: drag in the leapfrog with dt <= drag_factor t_s; implicit: pairwise "
+        "exponential relaxation after each step, no drag time-step limit",
+        choices=INTEGRATORS,
+    )
+    drag_normalisation: str = param(
+        "local",
+        "kernel: D normalised in the continuum (LP12a as published); local: each pair weight "
+        "divided by the mean (S_a + S_b)/2 of the particles' drag-kernel sums (exact for a "
+        "uniform mixture on any lattice)",
+        choices=NORMALISATIONS,
+    )
+    reconstruction: str = param(
+        "mc",
+        "mc: the pair's relative velocity reconstructed at its midpoint with van Leer's MC "
+        "limiter (Price & Laibe 2020; cures the over-damping when h > c_s t_s); none: "
+        "particle velocities (LP12a)",
+        choices=RECONSTRUCTIONS,
+    )
+    drag_factor: float = param(
+        0.9, "explicit integrator: dt <= drag_factor * min t_s", lo=0.0, hi=2.0, lo_open=True
+    )
+    active: bool = param(
+        True,
+        "false turns the module off (a setup that offers both dust schemes lists both "
+        "modules and switches off the one its method does not use)",
+    )
+
+
+@dataclass(frozen=True)
+class ImplicitDragReport:
+    """What the last implicit drag update did (for logs and tests).
+
+    Attributes
+    ----------
+    dt : float
+        The step.
+    min_stopping_time : float
+        Shortest pair stopping time at the start of the update.
+    kinetic_energy_change, heat : float
+        Sum of m (v'^2 - v^2)/2 and of m du over the particles (their sum is the energy error).
+    """
+
+    dt: float
+    min_stopping_time: float
+    kinetic_energy_change: float
+    heat: float
+
+
+@register_physics("dust_two_fluid")
+class TwoFluidDust(PhysicsModule):
+    """Two-fluid gas-dust drag (Laibe & Price 2012a, MNRAS 420, 2345; 2012b, MNRAS 420, 2365).
+
+    Owns ``stopping_time`` (output: the shortest t_s over each particle's gas-dust pairs).
+    Requires hydro for the gas pressure and sound speed.
+
+    Parameters
+    ----------
+    params : TwoFluidDustParams
+        Drag law, integrator and time-step factor.
+    ndim, kernel, units
+        As every module; the drag kernel is the double hump of ``kernel`` (eq. T2).
+    """
+
+    Params = TwoFluidDustParams
+    requires = ("hydro",)
+
+    def __init__(self, params: TwoFluidDustParams, *, ndim, kernel, units):
+        super().__init__(params, ndim=ndim, kernel=kernel, units=units)
+        self.drag = DragConstants.from_params(params, units)
+        if self.drag.law not in (DRAG_CONSTANT_K, DRAG_CONSTANT_TS) and not (
+            self.drag.grain_size > 0.0
+        ):
+            raise ValueError(
+                "dust_two_fluid needs grain_size > 0: grains without inertia follow the gas "
+                "exactly, which the two-fluid scheme cannot represent (use dust_one_fluid)"
+            )
+        self.drag_norm = drag_kernel_norm(kernel.kid, ndim)
+        self.implicit = params.integrator == "implicit"
+        self.reconstruct = params.reconstruction == "mc"
+        self.last_update: ImplicitDragReport | None = None
+
+    # --- fields -----------------------------------------------------------------------------
+    def fields(self):
+        return (STOPPING_TIME,) if self.params.active else ()
+
+    def initialise(self, state):
+        if self.params.active and STOPPING_TIME.name not in state.fields:
+            state.add_field(STOPPING_TIME, NO_DRAG)
+
+    # --- the drag ----------------------------------------------------------------------------
+    def _drag_arguments(self):
+        d = self.drag
+        return (
+            self.kernel.kid,
+            self.ndim,
+            self.drag_norm,
+            d.law,
+            d.grain_size,
+            d.grain_density,
+            d.mean_free_path_column,
+            d.drag_coefficient,
+            d.fixed_stopping_time,
+        )
+
+    def velocity_gradient(self, state, nbrs, box):
+        """dv_i/dx_j of every particle over its own phase, shape (n, 9) (eq. T10)."""
+        grad_v = np.zeros((state.n, 9))
+        if self.reconstruct:
+            _kernels.velocity_gradient_kernel(
+                state.phase(),
+                state.x,
+                state.v,
+                state.m,
+                state.rho,
+                state.h,
+                state.omega,
+                nbrs.indptr,
+                nbrs.indices,
+                box.period_array(),
+                self.kernel.kid,
+                self.ndim,
+                grad_v,
+            )
+        return grad_v
+
+    def _pair_arrays(self, state, nbrs, box, grad_v, reconstruct):
+        return (
+            state.x,
+            state.v,
+            grad_v,
+            reconstruct,
+            state.m,
+            state.rho,
+            state.h,
+            state["sound_speed"],
+            state["pressure"],
+            nbrs.indptr,
+            nbrs.indices,
+            box.period_array(),
+            *self._drag_arguments(),
+        )
+
+    def _prepare_pairs(self, state, nbrs, box, gradient=True):
+        """The pair arguments of the drag loops, with the velocity gradient (eq. T10), the
+        kernel sum S_a (eq. T3) and the shortest pair stopping time from one neighbour pass.
+
+        Returns
+        -------
+        pair_arrays : tuple
+        kernel_sum, stopping_time : ndarray (n,)
+        """
+        reconstruct = self.reconstruct and gradient
+        grad_v = np.empty((state.n, 9)) if reconstruct else _NO_GRADIENT
+        pair_arrays = self._pair_arrays(state, nbrs, box, grad_v, reconstruct)
+        kernel_sum = np.empty(state.n)
+        stopping_time = np.empty(state.n)
+        pair_slots = np.empty_like(nbrs.indices)
+        pair_count = np.empty(state.n, dtype=nbrs.indices.dtype)
+        _kernels.gradient_and_kernel_sum_kernel(
+            state.phase(),
+            *pair_arrays,
+            state.omega,
+            kernel_sum,
+            stopping_time,
+            pair_slots,
+            pair_count,
+        )
+        np.minimum(stopping_time, NO_DRAG, out=stopping_time)
+        # the later passes loop over the drag partners only (the same pairs, w_ab > 0)
+        pair_indptr = np.zeros(state.n + 1, dtype=nbrs.indptr.dtype)
+        np.cumsum(pair_count, out=pair_indptr[1:])
+        pair_indices = np.empty(int(pair_indptr[-1]), dtype=nbrs.indices.dtype)
+        _kernels.compact_pairs(nbrs.indptr, pair_slots, pair_count, pair_indptr, pair_indices)
+        pair_arrays = pair_arrays[:9] + (pair_indptr, pair_indices) + pair_arrays[11:]
+        if self.params.drag_normalisation == "kernel":
+            kernel_sum[:] = 1.0
+        else:
+            # a particle without partners has S = 0; it appears in no pair, so any value works
+            kernel_sum[kernel_sum <= 0.0] = 1.0
+        return pair_arrays, kernel_sum, stopping_time
+
+    def drag_rates(self, state, nbrs, box, prepared=None):
+        """The explicit drag terms at the current state (eqs. T3-T7).
+
+        Returns
+        -------
+        accel : ndarray (n, 3)
+            Drag acceleration of every particle.
+        dudt : ndarray (n,)
+            Drag heating of the gas (0 for dust).
+        stopping_time : ndarray (n,)
+            Shortest pair stopping time of each particle (NO_DRAG without a pair).
+        relaxation_rate : ndarray (n,)
+            Lambda_a = sum_b w_ab of eq. T7.
+        kernel_sum : ndarray (n,)
+            S_a of eq. T3 (the normalisation actually applied: ones for ``kernel``).
+        """
+        n = state.n
+        pair_arrays, kernel_sum, stopping_time = (
+            self._prepare_pairs(state, nbrs, box) if prepared is None else prepared
+        )
+        accel = np.empty((n, 3))
+        dudt = np.empty(n)
+        rate = np.empty(n)
+        _kernels.drag_rates_kernel(state.phase(), *pair_arrays, kernel_sum, accel, dudt, rate)
+        return accel, dudt, stopping_time, rate, kernel_sum
+
+    def compute_derivatives(self, state, nbrs, box, derivs):
+        if not self.params.active:
+            return
+        if self.implicit:
+            # the drag itself comes at the end of the step, which also refreshes the stopping
+            # times; they are computed here only before the first update (outputs, the first
+            # step's diagnostics), a neighbour pass saved on every later step
+            if self.last_update is None:
+                _, _, stopping_time = self._prepare_pairs(state, nbrs, box, gradient=False)
+                state["stopping_time"][:] = stopping_time
+            return
+        accel, dudt, stopping_time, _, _ = self.drag_rates(state, nbrs, box)
+        derivs.a += accel
+        derivs.dudt += dudt
+        state["stopping_time"][:] = stopping_time
+
+    def timestep(self, state, derivs):
+        if not self.params.active or self.implicit:
+            return math.inf
+        active = state.active_mask()
+        if not active.any():
+            return math.inf
+        return float(self.params.drag_factor * np.min(state["stopping_time"][active]))
+
+    def implicit_update(self, state, nbrs, box, dt):
+        """One step dt of pairwise exponentially relaxed drag (eqs. T7-T9), in place.
+
+        The velocities of gas and dust relax towards each other pair by pair with the weight
+        E_ab = (1 - exp(-(Lambda_a + Lambda_b) dt))/(Lambda_a + Lambda_b); the kinetic energy
+        they lose is put into the gas's u, pair by pair. Explicit runs return at once.
+        """
+        if not self.params.active or not self.implicit or dt <= 0.0:
+            return
+        prepared = self._prepare_pairs(state, nbrs, box)
+        pair_arrays = prepared[0]
+        _, _, stopping_time, rate, kernel_sum = self.drag_rates(state, nbrs, box, prepared)
+        state["stopping_time"][:] = stopping_time
+        phase = state.phase()
+        active = state.active_mask()
+        v_old = state.v
+        v_new = np.empty_like(v_old)
+        _kernels.implicit_velocity_kernel(
+            phase, active, *pair_arrays, kernel_sum, rate, float(dt), v_new
+        )
+        du = np.empty(state.n)
+        _kernels.implicit_heating_kernel(
+            phase, active, *pair_arrays, kernel_sum, rate, float(dt), v_new, du
+        )
+        kinetic = 0.5 * float(
+            np.sum(state.m * (np.sum(v_new**2, axis=1) - np.sum(v_old**2, axis=1)))
+        )
+        heat = float(np.sum(state.m * du))
+        state.v[:] = v_new
+        state.u += du
+        finite = stopping_time[stopping_time < NO_DRAG]
+        self.last_update = ImplicitDragReport(
+            float(dt), float(finite.min()) if finite.size else math.inf, kinetic, heat
+        )
+
+    # --- snapshots ---------------------------------------------------------------------------
+    def policy(self):
+        return {self.name: int(self.params.active)}
+
+    def scheme_attributes(self):
+        if not self.params.active:
+            return {}
+        p = self.params
+        return {
+            "Dust scheme": "Two-fluid SPH (Laibe & Price 2012a,b)",
+            "Dust drag law": p.law,
+            "Dust drag integrator": p.integrator,
+            "Dust drag kernel": f"double hump q^2 f(q) of the {self.kernel.name} kernel",
+        }
+
+
+def dust_mask(state) -> np.ndarray:
+    """Particles of the dust phase."""
+    return state.ptype == PARTICLE_TYPES["dust"]
+
+
+def gas_mask(state) -> np.ndarray:
+    """Gas particles that move (boundary particles excluded)."""
+    return state.ptype == PARTICLE_TYPES["gas"]

@@ -1,0 +1,576 @@
+"""Dust validation: measurements shared by the tests and ``make validate`` (validation.md sec.
+4-5).
+
+:func:`validation_rows` runs the dust problems at production resolution and returns one row per
+check, ``(problem, measured, threshold, passed, notes, png)``, writing a PNG per problem; the
+helpers measure what the rows and the tests compare (errors of a run against its exact
+solution, the damping rate and frequency of a wave mode).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from ashfall.state.particles import PARTICLE_TYPES
+
+GAS = PARTICLE_TYPES["gas"]
+DUST = PARTICLE_TYPES["dust"]
+
+
+# --------------------------------------------------------------------------------------------
+# Measurements
+# --------------------------------------------------------------------------------------------
+
+
+def phase_velocities(sim):
+    """Gas and dust velocities (x component) and positions of a dust run.
+
+    Two-fluid: each phase's particles; one-fluid: v_g = v - eps dv and v_d = v + (1 - eps) dv
+    on the mixture particles (Laibe & Price 2014a).
+
+    Returns
+    -------
+    x_gas, v_gas, x_dust, v_dust : ndarray
+    """
+    s = sim.state
+    if "dust_fraction" in s.fields and (s.ptype != DUST).all():
+        gas = s.phase() == 0
+        eps = s["dust_fraction"][gas]
+        dv = s["dust_velocity_difference"][gas, 0]
+        v = s.v[gas, 0]
+        x = s.x[gas, 0]
+        return x, v - eps * dv, x, v + (1.0 - eps) * dv
+    gas = s.ptype == GAS
+    dust = s.ptype == DUST
+    return s.x[gas, 0], s.v[gas, 0], s.x[dust, 0], s.v[dust, 0]
+
+
+def dustywave_errors(sim, p):
+    """L2 errors of v_g and v_d over A c_s against the exact wave (validation.md sec. 4.4)."""
+    from ashfall.setups import dustywave
+
+    x_gas, v_gas, x_dust, v_dust = phase_velocities(sim)
+    scale = p.amplitude * p.cs
+    ref_gas = dustywave.exact(p, sim.time, x_gas)["v_gas"]
+    ref_dust = dustywave.exact(p, sim.time, x_dust)["v_dust"]
+    return (
+        float(np.sqrt(np.mean((v_gas - ref_gas) ** 2)) / scale),
+        float(np.sqrt(np.mean((v_dust - ref_dust) ** 2)) / scale),
+    )
+
+
+def mode_amplitude(x, v, k, x0):
+    """Complex amplitude (2/N) sum v exp(-i k (x - x0)) of a field sampled at particles."""
+    return complex(2.0 * np.mean(v * np.exp(-1j * k * (np.asarray(x) - x0))))
+
+
+@dataclass(frozen=True)
+class ModeFit:
+    """A damped oscillation c(t) = A e^{(-Gamma + i omega) t} + B e^{(-Gamma - i omega) t}."""
+
+    damping: float
+    frequency: float
+    residual: float
+
+
+def fit_damped_mode(times, amplitudes, guess_damping, guess_frequency) -> ModeFit:
+    """Least-squares fit of a damped standing/travelling mode to complex amplitudes c(t).
+
+    Parameters
+    ----------
+    times : array_like
+        Sample times.
+    amplitudes : array_like of complex
+        The mode's complex amplitude at those times (:func:`mode_amplitude`).
+    guess_damping, guess_frequency : float
+        Starting values (e.g. the exact roots).
+
+    Returns
+    -------
+    ModeFit
+        Gamma, omega and the RMS residual relative to the RMS amplitude.
+    """
+    t = np.asarray(times, dtype=float)
+    c = np.asarray(amplitudes, dtype=complex)
+
+    def model(q):
+        gamma, omega, ar, ai, br, bi = q
+        return (ar + 1j * ai) * np.exp((-gamma + 1j * omega) * t) + (br + 1j * bi) * np.exp(
+            (-gamma - 1j * omega) * t
+        )
+
+    def residual(q):
+        d = model(q) - c
+        return np.concatenate([d.real, d.imag])
+
+    # linear amplitudes for the guessed roots, then the full nonlinear fit
+    basis = np.stack(
+        [
+            np.exp((-guess_damping + 1j * guess_frequency) * t),
+            np.exp((-guess_damping - 1j * guess_frequency) * t),
+        ],
+        axis=1,
+    )
+    coef, *_ = np.linalg.lstsq(basis, c, rcond=None)
+    start = [guess_damping, guess_frequency, coef[0].real, coef[0].imag, coef[1].real, coef[1].imag]
+    sol = least_squares(residual, start, xtol=1e-14, ftol=1e-14, gtol=1e-14)
+    rms = float(np.sqrt(np.mean(np.abs(model(sol.x) - c) ** 2)) / np.sqrt(np.mean(np.abs(c) ** 2)))
+    return ModeFit(float(sol.x[0]), abs(float(sol.x[1])), rms)
+
+
+def run_dustywave_mode(params: dict, *, record_every: int = 1):
+    """Run a dustywave, recording the gas-velocity mode amplitude at every step.
+
+    Returns
+    -------
+    sim : Simulation
+    times : ndarray
+    amplitudes : ndarray of complex
+    """
+    from ashfall.config import resolve_config
+    from ashfall.setups.dustywave import WAVENUMBER, X0
+    from ashfall.simulation import Simulation
+
+    sim = Simulation(resolve_config("dustywave", progress=False, **params))
+    p = sim.config.sections["setup"]
+    times = [0.0]
+    x_gas, v_gas, _, _ = phase_velocities(sim)
+    amplitudes = [mode_amplitude(x_gas, v_gas, WAVENUMBER, X0)]
+    while sim.time < p.tmax * (1.0 - 1e-12):
+        sim.step(min(sim.dt, p.tmax - sim.time))
+        sim.dt = sim.timestep()
+        if sim.step_count % record_every == 0:
+            x_gas, v_gas, _, _ = phase_velocities(sim)
+            times.append(sim.time)
+            amplitudes.append(mode_amplitude(x_gas, v_gas, WAVENUMBER, X0))
+    return sim, np.array(times), np.array(amplitudes)
+
+
+def exact_mode(p, times):
+    """The exact gas-velocity mode amplitude of the dustywave set-up at ``times``."""
+    from ashfall.setups import dustywave
+    from ashfall.setups.dustywave import WAVENUMBER, X0
+
+    x = np.linspace(X0, X0 + 1.0, 256, endpoint=False)
+    return np.array(
+        [mode_amplitude(x, dustywave.exact(p, t, x)["v_gas"], WAVENUMBER, X0) for t in times]
+    )
+
+
+def dustyshock_errors(sim, window=0.4):
+    """L1 errors of rho_g and v over |x| <= window, the largest relative v_d - v_g away from
+    the shock and the shock position error in units of h (validation.md sec. 4.5)."""
+    from ashfall.setups import dustyshock
+
+    s = sim.state
+    p = sim.config.sections["setup"]
+    x = s.x[:, 0]
+    inside = np.abs(x) <= window
+    ref = dustyshock.exact(p, sim.time, x)
+    out = {}
+    if p.method == "twofluid":
+        gas = (s.ptype == GAS) & inside
+        dust = (s.ptype == DUST) & inside
+        out["rho_gas"] = float(np.mean(np.abs(s.rho[gas] - ref["rho_gas"][gas])))
+        out["v_gas"] = float(np.mean(np.abs(s.v[gas, 0] - ref["velocity_x"][gas])))
+        out["v_dust"] = float(np.mean(np.abs(s.v[dust, 0] - ref["velocity_x"][dust])))
+        xg, vg = x[gas], s.v[gas, 0]
+        xd, vd = x[dust], s.v[dust, 0]
+        hg = s.h[gas]
+    else:
+        gas = (s.phase() == 0) & (s.ptype != PARTICLE_TYPES["boundary"]) & inside
+        eps = s["dust_fraction"][gas]
+        rho_gas = (1.0 - eps) * s.rho[gas]
+        dv = s["dust_velocity_difference"][gas, 0]
+        out["rho_gas"] = float(np.mean(np.abs(rho_gas - ref["rho_gas"][gas])))
+        out["v_gas"] = float(np.mean(np.abs(s.v[gas, 0] - eps * dv - ref["velocity_x"][gas])))
+        xg, vg = x[gas], s.v[gas, 0] - eps * dv
+        xd, vd = xg, s.v[gas, 0] + (1.0 - eps) * dv
+        hg = s.h[gas]
+    sol = dustyshock.solution(p)
+    x_shock = sol.shock_speed_r * sim.time
+    # the shock: where the gas velocity falls through half the post-shock velocity
+    order = np.argsort(xg)
+    xs, vs = xg[order], vg[order]
+    ahead = xs > sol.contact_speed * sim.time
+    half = 0.5 * sol.v_star
+    cross = np.nonzero(ahead[:-1] & (vs[:-1] >= half) & (vs[1:] < half))[0]
+    if cross.size:
+        i = cross[-1]
+        x_meas = xs[i] + (half - vs[i]) * (xs[i + 1] - xs[i]) / (vs[i + 1] - vs[i])
+    else:
+        x_meas = np.nan
+    h_shock = (
+        float(np.median(hg[np.abs(xg - x_shock) < 0.05]))
+        if np.any(np.abs(xg - x_shock) < 0.05)
+        else float(np.median(hg))
+    )
+    out["shock_offset_h"] = float(abs(x_meas - x_shock) / h_shock)
+    # v_d = v_g away from the shock: |x - x_shock| > 4 h inside the window, relative to the
+    # post-shock velocity v* (the local v vanishes at the rarefaction head, where even the
+    # exact finite-K solution has its terminal drift t_s grad P/rho_g)
+    v_dust_at_gas = np.interp(xg, np.sort(xd), vd[np.argsort(xd)])
+    away = np.abs(xg - x_shock) > 4.0 * h_shock
+    mismatch = np.abs(v_dust_at_gas[away] - vg[away]) / abs(sol.v_star)
+    out["velocity_mismatch"] = float(mismatch.max()) if mismatch.size else 0.0
+    out["velocity_mismatch_at"] = float(xg[away][np.argmax(mismatch)]) if mismatch.size else 0.0
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# make validate
+# --------------------------------------------------------------------------------------------
+
+
+def validation_rows(out_dir) -> list:
+    """The dust problems of validation.md sec. 4-5 at production resolution.
+
+    Parameters
+    ----------
+    out_dir : str or Path
+        Where the PNGs go.
+
+    Returns
+    -------
+    list of tuple
+        ``(problem, measured, threshold, passed, notes, png)`` per check.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ashfall.config import resolve_config
+    from ashfall.setups import dustywave
+    from ashfall.simulation import Simulation
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    rows = []
+
+    # dustywave, two-fluid and one-fluid, 64 particles per wavelength, t = 2
+    png = "dust_dustywave.png"
+    fig, axes = plt.subplots(2, 4, figsize=(16, 6))
+    for row, method in enumerate(("twofluid", "onefluid")):
+        for col, K in enumerate((0.01, 1.0, 100.0, 1000.0)):
+            t0 = time.perf_counter()
+            sim = Simulation(
+                resolve_config(
+                    "dustywave", progress=False, method=method, drag_coefficient=K, nx=64
+                )
+            )
+            sim.run(None)
+            p = sim.config.sections["setup"]
+            err_gas, err_dust = dustywave_errors(sim, p)
+            worst = max(err_gas, err_dust)
+            # two-fluid K = 1000 (h > c_s t_s): its bar is the phase (the frequency row of
+            # _tva_rows); the over-damping is the documented limitation (validation.md 4.4)
+            over_damped = method == "twofluid" and K >= 1000.0
+            rows.append(
+                (
+                    f"dustywave {method} K={K:g} (64/wavelength, t=2)",
+                    f"L2/A gas {err_gas:.4f}, dust {err_dust:.4f}",
+                    "reported (h > c_s t_s)" if over_damped else "<= 0.02",
+                    True if over_damped else bool(worst <= 0.02),
+                    f"{sim.step_count} steps, {time.perf_counter() - t0:.1f} s",
+                    png,
+                )
+            )
+            ax = axes[row, col]
+            xg, vg, xd, vd = phase_velocities(sim)
+            ref = dustywave.exact(p, sim.time)
+            ax.plot(xg, vg / p.amplitude, ".", ms=3, label="gas")
+            ax.plot(xd, vd / p.amplitude, "x", ms=3, label="dust")
+            ax.plot(ref["x"], ref["v_gas"] / p.amplitude, "k-", lw=1)
+            ax.plot(ref["x"], ref["v_dust"] / p.amplitude, "k--", lw=1)
+            ax.set_title(f"{method} K={K:g}")
+    axes[0, 0].legend()
+    fig.tight_layout()
+    fig.savefig(out_dir / png, dpi=100)
+    plt.close(fig)
+
+    # second-order convergence (two-fluid K = 1, 64 -> 128) and the 3D check (a face-centred
+    # cubic slab, quintic kernel at h_fact 1.0)
+    errors = []
+    for nx in (64, 128):
+        sim = Simulation(resolve_config("dustywave", progress=False, drag_coefficient=1.0, nx=nx))
+        sim.run(None)
+        errors.append(max(dustywave_errors(sim, sim.config.sections["setup"])))
+    order = float(np.log2(errors[0] / errors[1]))
+    rows.append(
+        (
+            "dustywave two-fluid K=1 convergence order (64 -> 128)",
+            f"{order:.2f} (L2/A {errors[0]:.4f} -> {errors[1]:.4f})",
+            ">= 1.9",
+            bool(order >= 1.9),
+            "",
+            png,
+        )
+    )
+    for method, K in (("twofluid", 1.0), ("onefluid", 1.0), ("onefluid", 1000.0)):
+        t0 = time.perf_counter()
+        sim = Simulation(
+            resolve_config(
+                "dustywave",
+                progress=False,
+                ndim=3,
+                method=method,
+                drag_coefficient=K,
+                nx=64,
+                kernel="quintic",
+                hfact=1.0,
+            )
+        )
+        sim.run(None)
+        worst = max(dustywave_errors(sim, sim.config.sections["setup"]))
+        rows.append(
+            (
+                f"dustywave 3D {method} K={K:g} (64/wavelength, FCC, quintic)",
+                f"L2/A {worst:.4f}",
+                "<= 0.02",
+                bool(worst <= 0.02),
+                f"{sim.state.n} particles, {time.perf_counter() - t0:.0f} s",
+                png,
+            )
+        )
+
+    # dustyshock two-fluid and one-fluid, 256 in the left state (nx = 512 per unit length
+    # there), t = 0.2
+    png = "dust_dustyshock.png"
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4))
+    for ax, method in zip(axes, ("twofluid", "onefluid"), strict=True):
+        t0 = time.perf_counter()
+        sim = Simulation(resolve_config("dustyshock", progress=False, method=method, nx=512))
+        sim.run(None)
+        e = dustyshock_errors(sim)
+        for key, limit in (("rho_gas", 2e-2), ("v_gas", 2e-2)):
+            rows.append(
+                (
+                    f"dustyshock {method} L1({key}) (256 in the left state, t=0.2)",
+                    f"{e[key]:.4f}",
+                    f"<= {limit:g}",
+                    bool(e[key] <= limit),
+                    f"{sim.step_count} steps, {time.perf_counter() - t0:.1f} s",
+                    png,
+                )
+            )
+        rows.append(
+            (
+                f"dustyshock {method} |v_d - v_g|/v away from the shock",
+                f"{e['velocity_mismatch']:.4f}",
+                "<= 0.01",
+                bool(e["velocity_mismatch"] <= 0.01),
+                "",
+                png,
+            )
+        )
+        rows.append(
+            (
+                f"dustyshock {method} shock position",
+                f"{e['shock_offset_h']:.2f} h",
+                "<= 2 h",
+                bool(e["shock_offset_h"] <= 2.0),
+                "",
+                png,
+            )
+        )
+        from ashfall.setups import dustyshock
+
+        p = sim.config.sections["setup"]
+        ref = dustyshock.exact(p, sim.time)
+        xg, vg, xd, vd = phase_velocities(sim)
+        ax.plot(xg, vg, ".", ms=2, label="gas")
+        ax.plot(xd, vd, "x", ms=2, label="dust")
+        ax.plot(ref["x"], ref["velocity_x"], "k-", lw=1)
+        ax.set_xlim(-0.5, 0.5)
+        ax.set_title(f"dustyshock {method}")
+    axes[0].legend()
+    fig.tight_layout()
+    fig.savefig(out_dir / png, dpi=100)
+    plt.close(fig)
+    rows += _dustybox_rows(out_dir)
+    rows += _diffusion_rows(out_dir)
+    rows += _tva_rows(out_dir)
+    return rows
+
+
+def _dustybox_rows(out_dir):
+    """Phantom's 3D dustybox (nx = 24, 100 steps of 1e-3), explicit and implicit drag."""
+    import matplotlib.pyplot as plt
+
+    from ashfall.config import resolve_config
+    from ashfall.setups import dustybox
+    from ashfall.simulation import Simulation
+
+    png = "dust_dustybox.png"
+    rows = []
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for integrator in ("explicit", "implicit"):
+        t0 = time.perf_counter()
+        sim = Simulation(
+            resolve_config("dustybox", progress=False, **{"dust_two_fluid.integrator": integrator})
+        )
+        p = sim.config.sections["setup"]
+        worst = {"v_dust": 0.0, "v_gas": 0.0}
+        times, v_dust = [], []
+        for _ in range(100):
+            sim.step(1e-3)
+            ref = dustybox.exact(p, sim.time)
+            s = sim.state
+            dust = s.ptype == DUST
+            gas = s.ptype == GAS
+            worst["v_dust"] = max(
+                worst["v_dust"], float(np.abs(s.v[dust, 0] - ref["v_dust"]).max())
+            )
+            worst["v_gas"] = max(worst["v_gas"], float(np.abs(s.v[gas, 0] - ref["v_gas"]).max()))
+            times.append(sim.time)
+            v_dust.append(float(s.v[dust, 0].mean()))
+        for key in ("v_dust", "v_gas"):
+            rows.append(
+                (
+                    f"dustybox 3D {integrator} max |{key} error| (Phantom's test_dustybox)",
+                    f"{worst[key]:.2e}",
+                    "<= 1e-4",
+                    bool(worst[key] <= 1e-4),
+                    f"{sim.state.n} particles, {time.perf_counter() - t0:.1f} s",
+                    png,
+                )
+            )
+        ax.plot(times, v_dust, label=f"v_d {integrator}")
+    t = np.linspace(0.0, 0.1, 101)
+    ax.plot(t, dustybox.exact(p, t)["v_dust"], "k--", label="exact")
+    ax.set_xlabel("t")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out_dir / png, dpi=100)
+    plt.close(fig)
+    return rows
+
+
+def _diffusion_rows(out_dir):
+    """Phantom's test_dustydiffuse: 3D 32^3, dt = 0.05 to t = 10."""
+    import matplotlib.pyplot as plt
+
+    from ashfall.config import resolve_config
+    from ashfall.setups import dustydiffuse
+    from ashfall.simulation import Simulation
+
+    png = "dust_diffusion.png"
+    t0 = time.perf_counter()
+    sim = Simulation(resolve_config("dustydiffuse", progress=False, nx=32))
+    p = sim.config.sections["setup"]
+    mass0 = float(np.sum(sim.state.m * sim.state["dust_fraction"]))
+    worst, worst_mass, lowest = 0.0, 0.0, np.inf
+    for _ in range(200):
+        sim.step(0.05)
+        s = sim.state
+        r = np.linalg.norm(s.x, axis=1)
+        exact = dustydiffuse.exact(p, sim.time, r)["dust_fraction"]
+        inside = exact > 0.0
+        eps = s["dust_fraction"]
+        worst = max(worst, float(np.sqrt(np.mean((eps[inside] - exact[inside]) ** 2))))
+        worst_mass = max(worst_mass, abs(float(np.sum(s.m * eps)) / mass0 - 1.0))
+        lowest = min(lowest, float(eps.min()))
+    note = f"{time.perf_counter() - t0:.0f} s"
+    rows = [
+        (
+            "dust diffusion 3D 32^3 RMS(eps) every step",
+            f"{worst:.2e}",
+            "<= 2.6e-3",
+            bool(worst <= 2.6e-3),
+            note,
+            png,
+        ),
+        ("dust diffusion min eps", f"{lowest:.1e}", ">= 0", bool(lowest >= 0.0), "", png),
+        (
+            "dust diffusion sum m eps",
+            f"{worst_mass:.1e}",
+            "<= 1e-10",
+            bool(worst_mass <= 1e-10),
+            "",
+            png,
+        ),
+    ]
+    fig, ax = plt.subplots(figsize=(6, 4))
+    s = sim.state
+    ax.plot(np.linalg.norm(s.x, axis=1), s["dust_fraction"], ".", ms=1, label="ashfall")
+    ref = dustydiffuse.exact(p, sim.time)
+    ax.plot(ref["r"], ref["dust_fraction"], "k-", label="Barenblatt")
+    ax.set_xlabel("r")
+    ax.set_ylabel("eps")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out_dir / png, dpi=100)
+    plt.close(fig)
+    return rows
+
+
+def _tva_rows(out_dir):
+    """TVA dustywave damping and frequency (validation.md 5.1) and the two-fluid K = 1000
+    frequency and over-damping, from fits of the gas-velocity mode to t = 4."""
+    from ashfall.analytic.dust import (
+        dustywave_dispersion_roots,
+        mixture_stopping_time,
+        tva_dispersion_roots,
+    )
+
+    rows = []
+    for method, K in (("tva", 100.0), ("tva", 1000.0), ("twofluid", 1000.0)):
+        t0 = time.perf_counter()
+        sim, times, amplitudes = run_dustywave_mode(
+            {"method": method, "drag_coefficient": K, "nx": 64, "tmax": 4.0}
+        )
+        p = sim.config.sections["setup"]
+        rho_dust = p.rho_gas * p.dust_to_gas
+        if method == "tva":
+            t_s = float(mixture_stopping_time(p.rho_gas, rho_dust, K))
+            roots = tva_dispersion_roots(
+                p.rho_gas + rho_dust, rho_dust / (p.rho_gas + rho_dust), p.cs, t_s, 2.0 * np.pi
+            )
+            root = roots[1]
+        else:
+            roots = dustywave_dispersion_roots(p.rho_gas, rho_dust, p.cs, K, 2.0 * np.pi)
+            root = roots[np.argmax(np.abs(roots.imag))]
+        damping, frequency = -root.real, abs(root.imag)
+        fit = fit_damped_mode(times, amplitudes, damping, frequency)
+        note = f"{sim.step_count} steps, {time.perf_counter() - t0:.0f} s"
+        err_w = abs(fit.frequency / frequency - 1.0)
+        rows.append(
+            (
+                f"dustywave {method} K={K:g} frequency",
+                f"{err_w:.2e}",
+                "<= 0.02" if method == "tva" else "<= 0.01",
+                bool(err_w <= (0.02 if method == "tva" else 0.01)),
+                note,
+                "",
+            )
+        )
+        err_g = abs(fit.damping / damping - 1.0)
+        if method == "tva":
+            rows.append(
+                (
+                    f"dustywave tva K={K:g} damping",
+                    f"{err_g:.2e}",
+                    "<= 0.02",
+                    bool(err_g <= 0.02),
+                    "",
+                    "",
+                )
+            )
+        else:
+            rows.append(
+                (
+                    f"dustywave two-fluid K={K:g} over-damping Gamma/Gamma_exact",
+                    f"{fit.damping / damping:.1f}",
+                    "reported (h > c_s t_s)",
+                    True,
+                    "the known limitation of two-fluid SPH (LP12a)",
+                    "",
+                )
+            )
+    return rows

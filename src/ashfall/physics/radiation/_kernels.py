@@ -1,0 +1,1058 @@
+"""Compiled particle loops of the radiation module (gather form, race-free).
+
+Every loop over particles writes only to its own particle ``a``; a ``mask`` argument
+(uint8, 1 = compute) lets the implicit solver revisit only the particles whose inputs changed.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from ashfall.kernels._shapes import NORMS, RADII, kernel_shape
+from ashfall.neighbours._periodic import separation
+from ashfall.physics.radiation.formulas import (
+    eddington_contraction,
+    exchange_rate,
+    gas_energy_implicit,
+    harmonic_diffusion,
+    pair_geometry,
+    pair_weight,
+    radiation_timestep,
+    solve_local_implicit,
+)
+from ashfall.physics.radiation.limiter import eddington_factor, knudsen_ratio, lp_lambda
+from ashfall.physics.radiation.opacity import rosseland_opacity
+
+
+@njit(parallel=True, cache=True)
+def particle_factors(h, kid, ndim, h_inv, grad_norm):
+    """1/h and C_d/h^(d+1), so that dW/dr(r, h) = grad_norm * df/dq(r/h)."""
+    norm = NORMS[kid, ndim - 1]
+    for a in prange(h.shape[0]):
+        hi = 1.0 / h[a]
+        h_inv[a] = hi
+        g = norm * hi * hi
+        if ndim >= 2:
+            g *= hi
+        if ndim == 3:
+            g *= hi
+        grad_norm[a] = g
+
+
+@njit(parallel=True, cache=True)
+def opacity_kernel(rho, u, cv, model, constants, planck_ratio, kappa_r, kappa_p):
+    """Rosseland and Planck mean opacities of every particle at T = u / c_v
+    (docs/radiation.md eqs. 20-22)."""
+    for a in prange(rho.shape[0]):
+        k = rosseland_opacity(model, rho[a], u[a] / cv, constants)
+        kappa_r[a] = k
+        kappa_p[a] = planck_ratio * k
+
+
+@njit(parallel=True, cache=True)
+def gradient_kernel(
+    x,
+    v,
+    m,
+    rho,
+    omega,
+    xi,
+    h_inv,
+    grad_norm,
+    phase,
+    indptr,
+    indices,
+    period,
+    kid,
+    ndim,
+    want_dvdx,
+    mask,
+    grad_e,
+    dvdx,
+):
+    """grad E and, if ``want_dvdx``, the velocity gradient of every masked particle.
+
+    grad E_a = 1/(Omega_a rho_a) sum_b m_b (E_b - E_a) grad_a W_ab(h_a), E = rho xi, and
+    d v_j/d x_i = 1/(Omega_a rho_a) sum_b m_b (v_b - v_a)_j d_i W_ab(h_a)
+    (docs/radiation.md eq. 7; the difference form of Price 2012, J. Comput. Phys. 231, 759,
+    eq. 31). The normalisation Omega rho = -(1/d) sum_b m_b r_ab dW/dr makes the gradient
+    exact for a linear field in 1D, and on any lattice with cubic symmetry. Sums run over the
+    particle's own phase (``ParticleState.phase``: gas and boundary particles together).
+    ``dvdx[a, 3*i + j]`` holds d v_j/d x_i.
+    """
+    n = x.shape[0]
+    radius = RADII[kid]
+    for a in prange(n):
+        if mask[a] == 0:
+            continue
+        ha_inv = h_inv[a]
+        g_a = grad_norm[a]
+        e_a = rho[a] * xi[a]
+        gx = 0.0
+        gy = 0.0
+        gz = 0.0
+        d00 = 0.0
+        d01 = 0.0
+        d02 = 0.0
+        d10 = 0.0
+        d11 = 0.0
+        d12 = 0.0
+        d20 = 0.0
+        d21 = 0.0
+        d22 = 0.0
+        for k in range(indptr[a], indptr[a + 1]):
+            b = indices[k]
+            if phase[b] != phase[a]:
+                continue
+            dx, dy, dz, r2 = separation(x, a, b, period)
+            if r2 == 0.0:
+                continue
+            r = math.sqrt(r2)
+            q = r * ha_inv
+            if q >= radius:
+                continue
+            _, df = kernel_shape(q, kid, ndim)
+            # grad_a W_ab = (dW/dr) r_hat_ab, r_hat_ab = (x_a - x_b) / r
+            w_r = m[b] * g_a * df / r
+            de = rho[b] * xi[b] - e_a
+            gx += de * w_r * dx
+            gy += de * w_r * dy
+            gz += de * w_r * dz
+            if want_dvdx:
+                dvx = v[b, 0] - v[a, 0]
+                dvy = v[b, 1] - v[a, 1]
+                dvz = v[b, 2] - v[a, 2]
+                d00 += dvx * w_r * dx
+                d01 += dvy * w_r * dx
+                d02 += dvz * w_r * dx
+                d10 += dvx * w_r * dy
+                d11 += dvy * w_r * dy
+                d12 += dvz * w_r * dy
+                d20 += dvx * w_r * dz
+                d21 += dvy * w_r * dz
+                d22 += dvz * w_r * dz
+        norm = 1.0 / (omega[a] * rho[a])
+        grad_e[a, 0] = gx * norm
+        grad_e[a, 1] = gy * norm
+        grad_e[a, 2] = gz * norm
+        if want_dvdx:
+            dvdx[a, 0] = d00 * norm
+            dvdx[a, 1] = d01 * norm
+            dvdx[a, 2] = d02 * norm
+            dvdx[a, 3] = d10 * norm
+            dvdx[a, 4] = d11 * norm
+            dvdx[a, 5] = d12 * norm
+            dvdx[a, 6] = d20 * norm
+            dvdx[a, 7] = d21 * norm
+            dvdx[a, 8] = d22 * norm
+
+
+@njit(parallel=True, cache=True)
+def limiter_kernel(
+    rho,
+    xi,
+    kappa_r,
+    grad_e,
+    dvdx,
+    use_limiter,
+    want_work,
+    c,
+    mask,
+    lam,
+    edd,
+    diff_coef,
+    work,
+    flux,
+):
+    """Per particle: R, lambda, f, D = c lambda / (kappa_R rho), the work coefficient
+    (grad v) : f and the flux F = -D grad E (docs/radiation.md eqs. 1-6, 10)."""
+    for a in prange(rho.shape[0]):
+        if mask[a] == 0:
+            continue
+        gx = grad_e[a, 0]
+        gy = grad_e[a, 1]
+        gz = grad_e[a, 2]
+        g = math.sqrt(gx * gx + gy * gy + gz * gz)
+        rho_a = rho[a]
+        if use_limiter:
+            R = knudsen_ratio(g, kappa_r[a], rho_a, rho_a * xi[a])
+        else:
+            R = 0.0
+        lam_a = lp_lambda(R)
+        f_a = eddington_factor(lam_a, R)
+        lam[a] = lam_a
+        edd[a] = f_a
+        d_a = c * lam_a / (kappa_r[a] * rho_a)
+        diff_coef[a] = d_a
+        flux[a, 0] = -d_a * gx
+        flux[a, 1] = -d_a * gy
+        flux[a, 2] = -d_a * gz
+        if want_work:
+            if g > 0.0:
+                nx = gx / g
+                ny = gy / g
+                nz = gz / g
+            else:
+                nx = 0.0
+                ny = 0.0
+                nz = 0.0
+            divv = dvdx[a, 0] + dvdx[a, 4] + dvdx[a, 8]
+            work[a] = eddington_contraction(dvdx, a, nx, ny, nz, f_a, divv)
+        else:
+            work[a] = 0.0
+
+
+@njit(parallel=True, cache=True)
+def rate_kernel(
+    x,
+    m,
+    rho,
+    omega,
+    xi,
+    diff_coef,
+    work,
+    h_inv,
+    grad_norm,
+    phase,
+    indptr,
+    indices,
+    period,
+    kid,
+    ndim,
+    mask,
+    dxidt,
+):
+    """d xi_a/dt = sum_b w_ab (E_b - E_a) - xi_a (grad v : f)_a for masked particles.
+
+    The diffusion term in the second-derivative form of CM99 (see formulas.py), the pair weight
+    :func:`~ashfall.physics.radiation.formulas.pair_weight` (docs/radiation.md eqs. 8, 10).
+    """
+    n = x.shape[0]
+    radius = RADII[kid]
+    for a in prange(n):
+        if mask[a] == 0:
+            continue
+        ha_inv = h_inv[a]
+        rho_a = rho[a]
+        e_a = rho_a * xi[a]
+        d_a = diff_coef[a]
+        omega_a = omega[a]
+        total = 0.0
+        for k in range(indptr[a], indptr[a + 1]):
+            b = indices[k]
+            if phase[b] != phase[a]:
+                continue
+            _, _, _, r2 = separation(x, a, b, period)
+            if r2 == 0.0:
+                continue
+            r = math.sqrt(r2)
+            qa = r * ha_inv
+            qb = r * h_inv[b]
+            if qa >= radius and qb >= radius:
+                continue
+            _, dfa = kernel_shape(qa, kid, ndim)
+            _, dfb = kernel_shape(qb, kid, ndim)
+            w = pair_weight(
+                m[b],
+                rho_a,
+                rho[b],
+                d_a,
+                diff_coef[b],
+                grad_norm[a] * dfa / r,
+                grad_norm[b] * dfb / r,
+                omega_a,
+                omega[b],
+            )
+            total += w * (rho[b] * xi[b] - e_a)
+        dxidt[a] = total - xi[a] * work[a]
+
+
+@njit(parallel=True, cache=True)
+def diffusion_sums_kernel(
+    x,
+    m,
+    rho,
+    omega,
+    xi,
+    diff_coef,
+    h_inv,
+    grad_norm,
+    phase,
+    indptr,
+    indices,
+    period,
+    kid,
+    ndim,
+    mask,
+    sum_e,
+    sum_w,
+):
+    """The two sums of the implicit diffusion term, for masked particles:
+    sum_e[a] = sum_b w_ab E_b and sum_w[a] = rho_a sum_b w_ab, so that the diffusion rate is
+    sum_e - sum_w xi_a (Whitehouse, Bate & Monaghan 2005, eq. 22: the "numerator" and
+    "denominator"; docs/radiation.md eq. 14). With xi = 1, sum_e is the off-diagonal row sum
+    of the operator, which bounds its spectral radius (Gershgorin)."""
+    n = x.shape[0]
+    radius = RADII[kid]
+    for a in prange(n):
+        if mask[a] == 0:
+            continue
+        ha_inv = h_inv[a]
+        rho_a = rho[a]
+        d_a = diff_coef[a]
+        omega_a = omega[a]
+        se = 0.0
+        sw = 0.0
+        for k in range(indptr[a], indptr[a + 1]):
+            b = indices[k]
+            if phase[b] != phase[a]:
+                continue
+            _, _, _, r2 = separation(x, a, b, period)
+            if r2 == 0.0:
+                continue
+            r = math.sqrt(r2)
+            qa = r * ha_inv
+            qb = r * h_inv[b]
+            if qa >= radius and qb >= radius:
+                continue
+            _, dfa = kernel_shape(qa, kid, ndim)
+            _, dfb = kernel_shape(qb, kid, ndim)
+            w = pair_weight(
+                m[b],
+                rho_a,
+                rho[b],
+                d_a,
+                diff_coef[b],
+                grad_norm[a] * dfa / r,
+                grad_norm[b] * dfb / r,
+                omega_a,
+                omega[b],
+            )
+            se += w * rho[b] * xi[b]
+            sw += w
+        sum_e[a] = se
+        sum_w[a] = sw * rho_a
+
+
+@njit(inline="always", cache=True)
+def _pair_in_reach(x, a, b, period, phase, ha_inv, hb_inv, radius):
+    """(r, dx, dy, dz) if pair (a, b) enters the radiation sums (same phase, r > 0, inside
+    either support), else r = -1."""
+    if phase[b] != phase[a]:
+        return -1.0, 0.0, 0.0, 0.0
+    dx, dy, dz, r2 = separation(x, a, b, period)
+    if r2 == 0.0:
+        return -1.0, 0.0, 0.0, 0.0
+    r = math.sqrt(r2)
+    if r * ha_inv >= radius and r * hb_inv >= radius:
+        return -1.0, 0.0, 0.0, 0.0
+    return r, dx, dy, dz
+
+
+@njit(parallel=True, cache=True)
+def pair_count_kernel(x, h_inv, phase, indptr, indices, period, kid, counts):
+    """Number of neighbour-list entries of each particle that enter the radiation sums (the
+    entries :func:`pair_cache_kernel` keeps; the same test, :func:`_pair_in_reach`)."""
+    radius = RADII[kid]
+    for a in prange(x.shape[0]):
+        count = 0
+        for k in range(indptr[a], indptr[a + 1]):
+            b = indices[k]
+            r, _, _, _ = _pair_in_reach(x, a, b, period, phase, h_inv[a], h_inv[b], radius)
+            if r > 0.0:
+                count += 1
+        counts[a] = count
+
+
+@njit(parallel=True, cache=True)
+def pair_cache_kernel(
+    x,
+    v,
+    m,
+    rho,
+    omega,
+    xi,
+    h_inv,
+    grad_norm,
+    phase,
+    indptr,
+    indices,
+    period,
+    kid,
+    ndim,
+    want_dvdx,
+    cache_indptr,
+    cache_b,
+    grad_coef,
+    geometry,
+    grad_e,
+    dvdx,
+):
+    """What the positions fix, per pair (a, b) that enters the radiation sums, for the implicit
+    solver's sweeps (positions, h, rho and Omega do not change during the solve), and in the
+    same pass the gradients of the starting state, in a compact CSR list of the pairs that
+    enter the sums (``cache_indptr`` the prefix sum of :func:`pair_count_kernel`'s counts,
+    ``cache_b`` the neighbour; other phase, r = 0 and pairs outside both supports left out):
+
+    grad_coef = m_b dW/dr(r_ab, h_a) / (r_ab Omega_a rho_a), so that
+    grad E_a = sum grad_coef (x_a - x_b) (E_b - E_a) (docs/radiation.md eq. 7, as
+    :func:`gradient_kernel`; zero outside a's own support), geometry = g_ab of
+    :func:`~ashfall.physics.radiation.formulas.pair_geometry` (eq. 8), and ``grad_e`` and,
+    if ``want_dvdx``, ``dvdx`` of every particle for energies ``xi``. 20 bytes per pair.
+    """
+    n = x.shape[0]
+    radius = RADII[kid]
+    for a in prange(n):
+        ha_inv = h_inv[a]
+        rho_a = rho[a]
+        omega_a = omega[a]
+        norm_a = 1.0 / (omega_a * rho_a)
+        e_a = rho_a * xi[a]
+        gx = 0.0
+        gy = 0.0
+        gz = 0.0
+        d00 = 0.0
+        d01 = 0.0
+        d02 = 0.0
+        d10 = 0.0
+        d11 = 0.0
+        d12 = 0.0
+        d20 = 0.0
+        d21 = 0.0
+        d22 = 0.0
+        slot = cache_indptr[a]
+        for k in range(indptr[a], indptr[a + 1]):
+            b = indices[k]
+            r, dx, dy, dz = _pair_in_reach(x, a, b, period, phase, ha_inv, h_inv[b], radius)
+            if r < 0.0:
+                continue
+            qa = r * ha_inv
+            _, dfa = kernel_shape(qa, kid, ndim)
+            _, dfb = kernel_shape(r * h_inv[b], kid, ndim)
+            f_a = grad_norm[a] * dfa / r
+            f_b = grad_norm[b] * dfb / r
+            cache_b[slot] = b
+            geometry[slot] = pair_geometry(m[b], rho_a, rho[b], f_a, f_b, omega_a, omega[b])
+            w_r = 0.0
+            if qa < radius:
+                w_r = m[b] * f_a * norm_a
+            grad_coef[slot] = w_r
+            slot += 1
+            if w_r == 0.0:
+                continue
+            cx = w_r * dx
+            cy = w_r * dy
+            cz = w_r * dz
+            de = rho[b] * xi[b] - e_a
+            gx += de * cx
+            gy += de * cy
+            gz += de * cz
+            if want_dvdx:
+                dvx = v[b, 0] - v[a, 0]
+                dvy = v[b, 1] - v[a, 1]
+                dvz = v[b, 2] - v[a, 2]
+                d00 += dvx * cx
+                d01 += dvy * cx
+                d02 += dvz * cx
+                d10 += dvx * cy
+                d11 += dvy * cy
+                d12 += dvz * cy
+                d20 += dvx * cz
+                d21 += dvy * cz
+                d22 += dvz * cz
+        grad_e[a, 0] = gx
+        grad_e[a, 1] = gy
+        grad_e[a, 2] = gz
+        if want_dvdx:
+            dvdx[a, 0] = d00
+            dvdx[a, 1] = d01
+            dvdx[a, 2] = d02
+            dvdx[a, 3] = d10
+            dvdx[a, 4] = d11
+            dvdx[a, 5] = d12
+            dvdx[a, 6] = d20
+            dvdx[a, 7] = d21
+            dvdx[a, 8] = d22
+
+
+@njit(parallel=True, cache=True)
+def cached_gradient_kernel(x, rho, xi, period, cache_indptr, cache_b, grad_coef, mask, grad_e):
+    """grad E of masked particles from the cache of :func:`pair_cache_kernel`
+    (docs/radiation.md eq. 7): the same sum as :func:`gradient_kernel` without the kernel
+    evaluations."""
+    for a in prange(rho.shape[0]):
+        if mask[a] == 0:
+            continue
+        e_a = rho[a] * xi[a]
+        gx = 0.0
+        gy = 0.0
+        gz = 0.0
+        for k in range(cache_indptr[a], cache_indptr[a + 1]):
+            w_r = grad_coef[k]
+            if w_r == 0.0:
+                continue
+            b = cache_b[k]
+            dx, dy, dz, _ = separation(x, a, b, period)
+            de = rho[b] * xi[b] - e_a
+            gx += de * (w_r * dx)
+            gy += de * (w_r * dy)
+            gz += de * (w_r * dz)
+        grad_e[a, 0] = gx
+        grad_e[a, 1] = gy
+        grad_e[a, 2] = gz
+
+
+@njit(parallel=True, cache=True)
+def cached_sums_kernel(rho, xi, diff_coef, cache_indptr, cache_b, geometry, mask, sum_e, sum_w):
+    """:func:`diffusion_sums_kernel` from the cached pair geometry of :func:`pair_cache_kernel`:
+    w_ab = 4 D_a D_b/(D_a + D_b) g_ab (docs/radiation.md eqs. 8, 14), bit for bit the weight
+    that the explicit :func:`rate_kernel` uses."""
+    for a in prange(rho.shape[0]):
+        if mask[a] == 0:
+            continue
+        d_a = diff_coef[a]
+        se = 0.0
+        sw = 0.0
+        for k in range(cache_indptr[a], cache_indptr[a + 1]):
+            b = cache_b[k]
+            w = harmonic_diffusion(d_a, diff_coef[b]) * geometry[k]
+            se += w * rho[b] * xi[b]
+            sw += w
+        sum_e[a] = se
+        sum_w[a] = sw * rho[a]
+
+
+@njit(parallel=True, cache=True)
+def local_update_kernel(
+    xi_old,
+    u_old,
+    xi_iter,
+    u_iter,
+    sum_e,
+    sum_w,
+    work,
+    rho,
+    kappa_p,
+    cv,
+    a_rad,
+    c,
+    dt,
+    exchange,
+    mask,
+    xi_new,
+    u_new,
+):
+    """One backward-Euler update of (xi, u) per masked particle with neighbours fixed.
+
+    Whitehouse, Bate & Monaghan (2005, eq. 22; docs/radiation.md eqs. 14-15). The diffusion
+    enters through ``sum_e`` and ``sum_w``; a positive work coefficient (expansion) is taken
+    implicitly, a negative one (compression, a source) from the current iterate, which keeps
+    every term of the update non-negative. Unmasked particles keep their iterate.
+    """
+    cv4 = cv * cv * cv * cv
+    for a in prange(rho.shape[0]):
+        if mask[a] == 0:
+            xi_new[a] = xi_iter[a]
+            u_new[a] = u_iter[a]
+            continue
+        w_a = work[a]
+        source = xi_old[a] + dt * sum_e[a]
+        chi = 1.0 + dt * sum_w[a]
+        if w_a > 0.0:
+            chi += dt * w_a
+        else:
+            source -= dt * w_a * xi_iter[a]
+        beta = dt * c * kappa_p[a] * rho[a] if exchange else 0.0
+        q = a_rad / (cv4 * rho[a])
+        u1, xi1, _ = solve_local_implicit(source, chi, beta, u_old[a], q)
+        xi_new[a] = xi1
+        u_new[a] = u1
+
+
+@njit(parallel=True, cache=True)
+def residual_kernel(
+    xi_old,
+    u_old,
+    xi_iter,
+    u_iter,
+    sum_e,
+    sum_w,
+    work,
+    rho,
+    kappa_p,
+    cv,
+    a_rad,
+    c,
+    dt,
+    exchange,
+    mask,
+    xi_cons,
+    residual,
+):
+    """Backward-Euler residuals of the current iterate and its conservative form, for masked
+    particles (docs/radiation.md eqs. 11, 14, 16).
+
+    xi_cons = xi_old + dt (sum_e - (sum_w + W) xi) - (u - u_old) is the radiation energy that
+    makes the step conserve energy exactly: the diffusion sums are antisymmetric in
+    m_a w_ab, and the gas gains what the radiation loses. ``residual`` is the larger of
+    |xi_cons - xi| / xi and |u - u_old - dt X(xi, u)| / u, X the exchange rate: the relative
+    amount by which the iterate fails the backward-Euler equations with every neighbour at its
+    current value.
+    """
+    for a in prange(rho.shape[0]):
+        if mask[a] == 0:
+            continue
+        xi_a = xi_iter[a]
+        u_a = u_iter[a]
+        du = u_a - u_old[a]
+        value = xi_old[a] + dt * (sum_e[a] - (sum_w[a] + work[a]) * xi_a) - du
+        xi_cons[a] = value
+        res = abs(value - xi_a) / max(abs(xi_a), 1e-300)
+        if exchange:
+            x_rate = exchange_rate(c, kappa_p[a], rho[a], xi_a, u_a, a_rad, cv)
+            res_u = abs(du - dt * x_rate) / max(abs(u_a), 1e-300)
+            if res_u > res:
+                res = res_u
+        residual[a] = res
+
+
+@njit(parallel=True, cache=True)
+def chebyshev_kernel(
+    mask,
+    accelerate,
+    omega,
+    xi_prev,
+    xi_jacobi,
+    u_old,
+    rho,
+    kappa_p,
+    cv,
+    a_rad,
+    c,
+    dt,
+    exchange,
+    u_jacobi,
+):
+    """Chebyshev semi-iteration xi_new = xi_prev + omega (J(xi) - xi_prev) for masked particles
+    that were also updated in the sweep before (``accelerate``), in place in ``xi_jacobi``
+    (Golub & Varga 1961, Numerische Mathematik 3, 147; docs/radiation.md eq. 17).
+
+    Only xi is extrapolated: u then follows from the particle's own backward-Euler gas
+    equation (:func:`~ashfall.physics.radiation.formulas.gas_energy_implicit`), so that the
+    local exchange stays solved exactly. Extrapolating u as well breaks that equation by
+    beta |delta xi|, beta = dt c kappa_P rho >> 1 for a stiff exchange, and the iteration
+    stalls. A particle that rejoins the iteration takes the plain Jacobi value; the result is
+    kept at or above a tenth of the Jacobi value, so xi and u stay positive."""
+    cv4 = cv * cv * cv * cv
+    for a in prange(mask.shape[0]):
+        if mask[a] == 0 or accelerate[a] == 0:
+            continue
+        xi = xi_prev[a] + omega * (xi_jacobi[a] - xi_prev[a])
+        xi = max(xi, 0.1 * xi_jacobi[a])
+        xi_jacobi[a] = xi
+        if exchange:
+            beta = dt * c * kappa_p[a] * rho[a]
+            u_jacobi[a] = gas_energy_implicit(xi, beta, u_old[a], a_rad / (cv4 * rho[a]))
+
+
+@njit(parallel=True, cache=True)
+def jacobi_radius_kernel(sum_one, sum_w, dt, mask, out):
+    """Gershgorin bound of the Jacobi iteration's spectral radius per particle,
+    dt sum_b w_ab rho_b / (1 + dt rho_a sum_b w_ab) (docs/radiation.md eq. 17); ``sum_one`` is
+    :func:`diffusion_sums_kernel`'s sum_e for xi = 1."""
+    for a in prange(mask.shape[0]):
+        out[a] = dt * sum_one[a] / (1.0 + dt * sum_w[a]) if mask[a] else 0.0
+
+
+@njit(parallel=True, cache=True)
+def spread_kernel(flags, indptr, indices, allowed, mask):
+    """mask[a] = 1 where ``allowed[a]`` and a or one of its neighbours is flagged: the
+    particles whose neighbour sums see a changed value."""
+    for a in prange(flags.shape[0]):
+        if allowed[a] == 0:
+            mask[a] = 0
+            continue
+        hit = flags[a]
+        if hit == 0:
+            for k in range(indptr[a], indptr[a + 1]):
+                if flags[indices[k]] != 0:
+                    hit = 1
+                    break
+        mask[a] = hit
+
+
+@njit(parallel=True, cache=True)
+def force_kernel(rho, lam, grad_e, active, accel):
+    """Radiation pressure acceleration -(lambda/rho) grad E = kappa_R F / c
+    (Whitehouse & Bate 2004; docs/radiation.md eq. 9), added into ``accel``."""
+    for a in prange(rho.shape[0]):
+        if active[a] == 0:
+            continue
+        s = lam[a] / rho[a]
+        accel[a, 0] -= s * grad_e[a, 0]
+        accel[a, 1] -= s * grad_e[a, 1]
+        accel[a, 2] -= s * grad_e[a, 2]
+
+
+@njit(parallel=True, cache=True)
+def timestep_kernel(h, diff_coef, courant, active, out):
+    """dt_rad of every particle (docs/radiation.md eq. 13); inf for inactive particles."""
+    for a in prange(h.shape[0]):
+        out[a] = radiation_timestep(courant, h[a], diff_coef[a]) if active[a] else np.inf
+
+
+@njit(cache=True)
+def subcycle_driver(
+    x,
+    v,
+    m,
+    rho,
+    omega,
+    h,
+    h_inv,
+    grad_norm,
+    phase,
+    indptr,
+    indices,
+    period,
+    kid,
+    ndim,
+    want_work,
+    use_limiter,
+    c,
+    a_rad,
+    cv,
+    model,
+    constants,
+    planck_ratio,
+    zeta,
+    exchange,
+    active,
+    dt,
+    xi,
+    u,
+    kappa_r,
+    kappa_p,
+    lam,
+    edd,
+    flux,
+):
+    """Explicit radiation sub-cycled over dt with the positions fixed: Heun (RK2) steps of
+    the diffusion and work terms (docs/radiation.md eqs. 8, 10) of at most dt_rad (eq. 13),
+    each followed by the exchange by backward Euler (eq. 15) and new opacities. One compiled
+    loop: a Python loop would spend more time calling the kernels than in them. Updates xi, u,
+    the opacities, lambda, f and the flux in place; returns the number of substeps."""
+    n = x.shape[0]
+    ones = np.ones(n, dtype=np.uint8)
+    grad_e = np.zeros((n, 3))
+    dvdx = np.zeros((n, 9))
+    diff_coef = np.empty(n)
+    work = np.zeros(n)
+    rate0 = np.zeros(n)
+    rate1 = np.zeros(n)
+    xi_start = np.empty(n)
+    steps = np.empty(n)
+    zeros = np.zeros(n)
+    xi_new = np.empty(n)
+    u_new = np.empty(n)
+    if want_work:
+        gradient_kernel(
+            x,
+            v,
+            m,
+            rho,
+            omega,
+            xi,
+            h_inv,
+            grad_norm,
+            phase,
+            indptr,
+            indices,
+            period,
+            kid,
+            ndim,
+            True,
+            ones,
+            grad_e,
+            dvdx,
+        )
+    done = 0.0
+    substeps = 0
+    while done < dt * (1.0 - 1e-14):
+        gradient_kernel(
+            x,
+            v,
+            m,
+            rho,
+            omega,
+            xi,
+            h_inv,
+            grad_norm,
+            phase,
+            indptr,
+            indices,
+            period,
+            kid,
+            ndim,
+            False,
+            ones,
+            grad_e,
+            dvdx,
+        )
+        limiter_kernel(
+            rho,
+            xi,
+            kappa_r,
+            grad_e,
+            dvdx,
+            use_limiter,
+            want_work,
+            c,
+            ones,
+            lam,
+            edd,
+            diff_coef,
+            work,
+            flux,
+        )
+        timestep_kernel(h, diff_coef, zeta, active, steps)
+        tau = min(steps.min(), dt - done)
+        rate_kernel(
+            x,
+            m,
+            rho,
+            omega,
+            xi,
+            diff_coef,
+            work,
+            h_inv,
+            grad_norm,
+            phase,
+            indptr,
+            indices,
+            period,
+            kid,
+            ndim,
+            active,
+            rate0,
+        )
+        for a in range(n):
+            xi_start[a] = xi[a]
+            xi[a] += tau * rate0[a]
+        gradient_kernel(
+            x,
+            v,
+            m,
+            rho,
+            omega,
+            xi,
+            h_inv,
+            grad_norm,
+            phase,
+            indptr,
+            indices,
+            period,
+            kid,
+            ndim,
+            False,
+            ones,
+            grad_e,
+            dvdx,
+        )
+        limiter_kernel(
+            rho,
+            xi,
+            kappa_r,
+            grad_e,
+            dvdx,
+            use_limiter,
+            want_work,
+            c,
+            ones,
+            lam,
+            edd,
+            diff_coef,
+            work,
+            flux,
+        )
+        rate_kernel(
+            x,
+            m,
+            rho,
+            omega,
+            xi,
+            diff_coef,
+            work,
+            h_inv,
+            grad_norm,
+            phase,
+            indptr,
+            indices,
+            period,
+            kid,
+            ndim,
+            active,
+            rate1,
+        )
+        for a in range(n):
+            xi[a] = xi_start[a] + 0.5 * tau * (rate0[a] + rate1[a])
+        if exchange:
+            local_update_kernel(
+                xi,
+                u,
+                xi,
+                u,
+                zeros,
+                zeros,
+                zeros,
+                rho,
+                kappa_p,
+                cv,
+                a_rad,
+                c,
+                tau,
+                True,
+                active,
+                xi_new,
+                u_new,
+            )
+            for a in range(n):
+                xi[a] = xi_new[a]
+                u[a] = u_new[a]
+            opacity_kernel(rho, u, cv, model, constants, planck_ratio, kappa_r, kappa_p)
+        done += tau
+        substeps += 1
+    return substeps
+
+
+@njit(parallel=True, cache=True)
+def linear_system_kernel(
+    xi_old,
+    u_old,
+    xi_iter,
+    u_iter,
+    sum_w,
+    work,
+    rho,
+    kappa_p,
+    diff_coef,
+    cache_indptr,
+    cache_b,
+    geometry,
+    cv,
+    a_rad,
+    c,
+    dt,
+    exchange,
+    active,
+    data,
+    diag,
+    rhs,
+):
+    """The backward-Euler equations (docs/radiation.md eq. 14) of every particle at once,
+    linearised about the current iterate, as a sparse system M xi = rhs in CSR form on the
+    pair cache (docs eq. 24): the Newton step of Whitehouse, Bate & Monaghan (2005, eq. 22)
+    with all neighbours implicit instead of held fixed.
+
+    Row a (gas): diag_a xi_a + sum_b data_k xi_b = rhs_a with data_k = -dt w_ab rho_b,
+    diag_a = chi_a + beta_a / (1 + 4 beta_a q_a u_a^3), the exchange eliminated with
+    q u^4 linearised about the iterate, u = (u0 + beta xi + 3 beta q u_k^4)/(1 + 4 beta q u_k^3)
+    (the compressional work source taken from the iterate, as in
+    :func:`local_update_kernel`). Other particles keep their xi: data = 0, diag = 1,
+    rhs = xi."""
+    cv4 = cv * cv * cv * cv
+    for a in prange(rho.shape[0]):
+        start = cache_indptr[a]
+        stop = cache_indptr[a + 1]
+        if active[a] == 0:
+            for k in range(start, stop):
+                data[k] = 0.0
+            diag[a] = 1.0
+            rhs[a] = xi_iter[a]
+            continue
+        d_a = diff_coef[a]
+        for k in range(start, stop):
+            b = cache_b[k]
+            data[k] = -dt * harmonic_diffusion(d_a, diff_coef[b]) * geometry[k] * rho[b]
+        w_a = work[a]
+        chi = 1.0 + dt * sum_w[a]
+        source = xi_old[a]
+        if w_a > 0.0:
+            chi += dt * w_a
+        else:
+            source -= dt * w_a * xi_iter[a]
+        if exchange:
+            beta = dt * c * kappa_p[a] * rho[a]
+            q = a_rad / (cv4 * rho[a])
+            u_k = u_iter[a]
+            slope = 4.0 * beta * q * u_k * u_k * u_k
+            u_const = (u_old[a] + 0.75 * slope * u_k) / (1.0 + slope)
+            # beta q u^4 ~ beta q u_k^4 + slope (u - u_k), u = u_const + beta xi / (1 + slope)
+            chi += beta / (1.0 + slope)
+            source += 0.25 * slope * u_k + slope * (u_const - u_k)
+        diag[a] = chi
+        rhs[a] = source
+
+
+@njit(parallel=True, cache=True)
+def gas_update_kernel(xi, u_old, rho, kappa_p, cv, a_rad, c, dt, active, u_out):
+    """u of every gas particle from its own backward-Euler gas equation
+    u = u0 + beta (xi - q u^4) for given xi (docs/radiation.md eq. 15;
+    :func:`~ashfall.physics.radiation.formulas.gas_energy_implicit`)."""
+    cv4 = cv * cv * cv * cv
+    for a in prange(rho.shape[0]):
+        if active[a] == 0:
+            continue
+        beta = dt * c * kappa_p[a] * rho[a]
+        u_out[a] = gas_energy_implicit(xi[a], beta, u_old[a], a_rad / (cv4 * rho[a]))
+
+
+@njit(parallel=True, cache=True)
+def cached_velocity_gradient_kernel(x, v, period, cache_indptr, cache_b, grad_coef, dvdx):
+    """dv_j/dx_i of every particle from the cache of :func:`pair_cache_kernel`
+    (docs/radiation.md eq. 7 for A = v), bit for bit the ``dvdx`` that pass computes, for
+    velocities that changed since the cache was built (the kick between the derivatives and
+    the implicit solve)."""
+    for a in prange(x.shape[0]):
+        d00 = 0.0
+        d01 = 0.0
+        d02 = 0.0
+        d10 = 0.0
+        d11 = 0.0
+        d12 = 0.0
+        d20 = 0.0
+        d21 = 0.0
+        d22 = 0.0
+        for k in range(cache_indptr[a], cache_indptr[a + 1]):
+            w_r = grad_coef[k]
+            if w_r == 0.0:
+                continue
+            b = cache_b[k]
+            dx, dy, dz, _ = separation(x, a, b, period)
+            cx = w_r * dx
+            cy = w_r * dy
+            cz = w_r * dz
+            dvx = v[b, 0] - v[a, 0]
+            dvy = v[b, 1] - v[a, 1]
+            dvz = v[b, 2] - v[a, 2]
+            d00 += dvx * cx
+            d01 += dvy * cx
+            d02 += dvz * cx
+            d10 += dvx * cy
+            d11 += dvy * cy
+            d12 += dvz * cy
+            d20 += dvx * cz
+            d21 += dvy * cz
+            d22 += dvz * cz
+        dvdx[a, 0] = d00
+        dvdx[a, 1] = d01
+        dvdx[a, 2] = d02
+        dvdx[a, 3] = d10
+        dvdx[a, 4] = d11
+        dvdx[a, 5] = d12
+        dvdx[a, 6] = d20
+        dvdx[a, 7] = d21
+        dvdx[a, 8] = d22

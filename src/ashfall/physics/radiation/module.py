@@ -1,0 +1,1029 @@
+"""The radiation module: grey flux-limited diffusion coupled to the gas (docs/radiation.md)."""
+
+from __future__ import annotations
+
+import logging
+import math
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+from ashfall.physics.base import PhysicsModule
+from ashfall.physics.radiation import _kernels
+from ashfall.physics.radiation.formulas import (
+    heat_capacity,
+    radiation_constant,
+    speed_of_light,
+    sts_substeps,
+    sts_superstep,
+)
+from ashfall.physics.radiation.opacity import OPACITY_IDS, opacity_constants
+from ashfall.physics.radiation.params import RadiationParams
+from ashfall.registry import register_physics
+from ashfall.state.particles import PARTICLE_TYPES, FieldSpec
+
+logger = logging.getLogger(__name__)
+
+_ENERGY_PER_MASS = {"L": 2, "t": -2}
+RADIATION_ENERGY = FieldSpec(
+    "radiation_energy",
+    1,
+    _ENERGY_PER_MASS,
+    "radiation",
+    "Radiation energy per unit mass xi = E / rho",
+    evolved=True,
+)
+RADIATION_FLUX = FieldSpec(
+    "radiation_flux",
+    3,
+    {"M": 1, "t": -3},
+    "radiation",
+    "Radiative flux F = -(c lambda/(kappa rho)) grad E",
+)
+OPACITY = FieldSpec("opacity", 1, {"L": 2, "M": -1}, "radiation", "Rosseland (flux) mean opacity")
+PLANCK_OPACITY = FieldSpec(
+    "planck_opacity", 1, {"L": 2, "M": -1}, "radiation", "Planck mean opacity"
+)
+FLUX_LIMITER = FieldSpec(
+    "flux_limiter", 1, {}, "radiation", "Levermore & Pomraning flux limiter lambda"
+)
+EDDINGTON_FACTOR = FieldSpec("eddington_factor", 1, {}, "radiation", "Eddington factor f")
+
+
+class ImplicitRadiationWarning(RuntimeWarning):
+    """The implicit radiation solver stopped at its iteration limit; the run goes on with the
+    last iterate (as Phantom does)."""
+
+
+@dataclass(frozen=True)
+class SolveReport:
+    """What the last operator-split radiation update did (for logs, tests and benchmarks).
+
+    Attributes
+    ----------
+    method : str
+        ``implicit``, ``sts``, ``explicit`` (exchange only) or ``subcycle``.
+    iterations : int
+        Implicit: sweeps of the iteration; sts: substeps; subcycle: substeps; explicit: 0.
+    converged : bool
+        Implicit: every particle met the tolerance.
+    max_change : float
+        Implicit: largest relative residual of the backward-Euler equations at the end.
+    updated : tuple of int
+        Implicit: particles updated in each sweep (shrinks as particles converge).
+    kept_iterate : int
+        Implicit: particles whose conservative final value would have been negative.
+    """
+
+    method: str
+    iterations: int = 0
+    converged: bool = True
+    max_change: float = 0.0
+    updated: tuple = ()
+    kept_iterate: int = 0
+
+
+@dataclass
+class _HeldCache:
+    """The implicit solver's pair cache as built by compute_derivatives, with what it was
+    built from: reused by the solve when the neighbour list, the positions and h are the
+    same (rho and Omega follow from them)."""
+
+    nbrs: object
+    x: np.ndarray
+    h: np.ndarray
+    xi: np.ndarray
+    cache: tuple
+    grad_e: np.ndarray
+
+    def matches(self, state, nbrs) -> bool:
+        return (
+            nbrs is self.nbrs
+            and np.array_equal(state.x, self.x)
+            and np.array_equal(state.h, self.h)
+        )
+
+
+class _ChebyshevControl:
+    """Adaptive Chebyshev acceleration of the Jacobi sweeps (docs/radiation.md eq. 17).
+
+    Plain Jacobi runs first; once the largest residual has been shrinking slowly (by a factor
+    rho_obs > 0.7 per sweep, measured over three sweeps) the Chebyshev semi-iteration of
+    Golub & Varga (1961) takes over with rho = min(rho_obs, rho_Gershgorin). Chebyshev is
+    derived for a linear iteration of all unknowns at once; the exchange and the limiter make
+    this one nonlinear, and converged particles leave it. So the acceleration stops for the
+    rest of the step when fewer than half the particles are still iterating, or when the
+    residual grows to twice its smallest value, in which case the best iterate seen is
+    restored (:meth:`restore`) and plain Jacobi goes on from there.
+    """
+
+    WARMUP = 6
+    SLOW = 0.7
+    MIN_FRACTION = 0.5
+
+    def __init__(self, rho_bound, n, gas_equation=()):
+        # (u_old, rho, kappa_P, c_v, a, c, dt, exchange): what the kernel needs to put u back
+        # on the particle's own gas equation after extrapolating xi
+        self.gas_equation = gas_equation
+        self.enabled = rho_bound > 0.0
+        self.rho_bound = rho_bound
+        self.history = []
+        self.active = False
+        self.sweep = 0
+        self.omega = 1.0
+        self.best = np.inf
+        self.n_start = 0
+        if self.enabled:
+            self.xi_prev = np.empty(n)
+            self.xi_best = np.empty(n)
+            self.u_best = np.empty(n)
+            self.was_updated = np.zeros(n, dtype=np.uint8)
+
+    def apply(self, residual, updating, xi, u, xi_jacobi, u_jacobi):
+        """Turn the Jacobi values (xi_jacobi, u_jacobi) of the particles being updated into
+        accelerated ones, in place (xi extrapolated, u from the gas equation with that xi);
+        (xi, u) is the iterate they came from, whose largest
+        residual is ``residual``. Returns True when the caller should restore the best
+        iterate instead (see :meth:`restore`)."""
+        if not self.enabled:
+            return False
+        self.history.append(residual)
+        count = int(np.count_nonzero(updating))
+        if self.active:
+            if residual < self.best:
+                self.best = residual
+                self.xi_best[:] = xi
+                self.u_best[:] = u
+            elif residual > 2.0 * self.best:
+                self.enabled = self.active = False
+                return True
+            if count < self.MIN_FRACTION * self.n_start:
+                self.enabled = self.active = False
+                return False
+        elif len(self.history) >= self.WARMUP:
+            r0, r1 = self.history[-4], self.history[-1]
+            rho_obs = (r1 / r0) ** (1.0 / 3.0) if r0 > 0.0 else 0.0
+            if self.SLOW < rho_obs < 1.0:
+                self.active = True
+                self.rho = min(rho_obs, self.rho_bound)
+                self.best = residual
+                self.xi_best[:] = xi
+                self.u_best[:] = u
+                self.n_start = count
+                self.was_updated[:] = 0
+        if not self.active:
+            return False
+        self.sweep += 1
+        rho2 = self.rho * self.rho
+        if self.sweep == 1:
+            self.omega = 1.0
+        elif self.sweep == 2:
+            self.omega = 1.0 / (1.0 - 0.5 * rho2)
+        else:
+            self.omega = 1.0 / (1.0 - 0.25 * rho2 * self.omega)
+        _kernels.chebyshev_kernel(
+            updating,
+            self.was_updated,
+            self.omega,
+            self.xi_prev,
+            xi_jacobi,
+            *self.gas_equation,
+            u_jacobi,
+        )
+        self.xi_prev[:] = xi
+        self.was_updated[:] = updating
+        return False
+
+    def restore(self, xi, u):
+        """Copy the best iterate into (xi, u)."""
+        xi[:] = self.xi_best
+        u[:] = self.u_best
+
+
+@register_physics("radiation")
+class Radiation(PhysicsModule):
+    """Grey flux-limited diffusion radiation hydrodynamics.
+
+    The SPH equations of Whitehouse & Bate (2004, MNRAS 353, 1078) with the Levermore &
+    Pomraning (1981, ApJ 248, 321) limiter, integrated explicitly, implicitly (Whitehouse,
+    Bate & Monaghan 2005, MNRAS 364, 1367) or by super time-stepping (Alexiades, Amiez &
+    Gremaud 1996; Commercon et al. 2011, A&A 529, A35); docs/radiation.md.
+
+    Owns radiation_energy (xi = E/rho; evolved by the leapfrog for the explicit integrator
+    without sub-cycling), radiation_flux, opacity, planck_opacity, flux_limiter and
+    eddington_factor. Reads hydro's pressure and sound_speed, so it requires hydro; its
+    ``gamma`` must equal hydro's (checked on every step).
+    """
+
+    Params = RadiationParams
+    requires = ("hydro",)
+
+    def __init__(self, params: RadiationParams, *, ndim, kernel, units):
+        super().__init__(params, ndim=ndim, kernel=kernel, units=units)
+        p = params
+        self.c = p.reduced_c * speed_of_light(units)
+        self.a_rad = radiation_constant(units)
+        self.cv = heat_capacity(p.gamma, p.mu, units)
+        self.opacity_model = OPACITY_IDS[p.opacity_model]
+        self.opacity_constants = opacity_constants(p, units)
+        self.leapfrog = p.integrator == "explicit" and not p.subcycle
+        self.last_solve = SolveReport("none")
+        self._held_cache = None  # implicit: the pair cache built by compute_derivatives
+        self._sts_dt_exp = math.inf  # sts: explicit limit of the operator, set with the derivatives
+
+    # --- fields -----------------------------------------------------------------------------
+    def _xi_spec(self):
+        if self.leapfrog:
+            return RADIATION_ENERGY
+        return FieldSpec(
+            RADIATION_ENERGY.name,
+            1,
+            RADIATION_ENERGY.units,
+            "radiation",
+            RADIATION_ENERGY.description,
+            evolved=False,
+        )
+
+    def fields(self):
+        return (
+            self._xi_spec(),
+            RADIATION_FLUX,
+            OPACITY,
+            PLANCK_OPACITY,
+            FLUX_LIMITER,
+            EDDINGTON_FACTOR,
+        )
+
+    def initialise(self, state):
+        # a setup sets xi (it knows the density); keep its values, claim the field
+        spec = self._xi_spec()
+        if spec.name in state.fields:
+            state.specs[spec.name] = spec
+        else:
+            state.add_field(spec, 0.0)
+        for other, value in (
+            (RADIATION_FLUX, 0.0),
+            (OPACITY, self.opacity_constants[0]),
+            (PLANCK_OPACITY, self.opacity_constants[0] * self.params.planck_ratio),
+            (FLUX_LIMITER, 1.0 / 3.0),
+            (EDDINGTON_FACTOR, 1.0 / 3.0),
+        ):
+            if other.name not in state.fields:
+                state.add_field(other, value)
+
+    # --- helpers ----------------------------------------------------------------------------
+    def temperature(self, state) -> np.ndarray:
+        """Gas temperature T = u / c_v [K] (docs/radiation.md eq. 23)."""
+        return state.u / self.cv
+
+    def equilibrium_xi(self, rho, u):
+        """xi of radiation in equilibrium with gas of specific energy u: a (u/c_v)^4 / rho."""
+        return self.a_rad * (np.asarray(u) / self.cv) ** 4 / np.asarray(rho)
+
+    def _active(self, state) -> np.ndarray:
+        """Particles whose xi and u the module updates: gas. Boundary particles keep theirs
+        but take part in the sums; dust and sinks carry no radiation."""
+        return (state.ptype == PARTICLE_TYPES["gas"]).astype(np.uint8)
+
+    def _geometry(self, state, nbrs=None):
+        h_inv = np.empty(state.n)
+        grad_norm = np.empty(state.n)
+        _kernels.particle_factors(state.h, self.kernel.kid, self.ndim, h_inv, grad_norm)
+        return h_inv, grad_norm
+
+    def _opacities(self, state, u=None):
+        _kernels.opacity_kernel(
+            state.rho,
+            state.u if u is None else u,
+            self.cv,
+            self.opacity_model,
+            self.opacity_constants,
+            self.params.planck_ratio,
+            state["opacity"],
+            state["planck_opacity"],
+        )
+
+    def _gradients(self, state, nbrs, box, geo, xi, mask, want_dvdx, grad_e, dvdx):
+        h_inv, grad_norm = geo
+        _kernels.gradient_kernel(
+            state.x,
+            state.v,
+            state.m,
+            state.rho,
+            state.omega,
+            xi,
+            h_inv,
+            grad_norm,
+            state.phase(),
+            nbrs.indptr,
+            nbrs.indices,
+            box.period_array(),
+            self.kernel.kid,
+            self.ndim,
+            want_dvdx,
+            mask,
+            grad_e,
+            dvdx,
+        )
+
+    def _limiter(self, state, xi, grad_e, dvdx, mask, diff_coef, work):
+        _kernels.limiter_kernel(
+            state.rho,
+            xi,
+            state["opacity"],
+            grad_e,
+            dvdx,
+            self.params.flux_limiter,
+            self.params.radiation_pressure,
+            self.c,
+            mask,
+            state["flux_limiter"],
+            state["eddington_factor"],
+            diff_coef,
+            work,
+            state["radiation_flux"],
+        )
+
+    def _rate(self, state, nbrs, box, geo, xi, diff_coef, work, mask, out):
+        h_inv, grad_norm = geo
+        _kernels.rate_kernel(
+            state.x,
+            state.m,
+            state.rho,
+            state.omega,
+            xi,
+            diff_coef,
+            work,
+            h_inv,
+            grad_norm,
+            state.phase(),
+            nbrs.indptr,
+            nbrs.indices,
+            box.period_array(),
+            self.kernel.kid,
+            self.ndim,
+            mask,
+            out,
+        )
+
+    def _sums(self, state, nbrs, box, geo, xi, diff_coef, mask, sum_e, sum_w):
+        h_inv, grad_norm = geo
+        _kernels.diffusion_sums_kernel(
+            state.x,
+            state.m,
+            state.rho,
+            state.omega,
+            xi,
+            diff_coef,
+            h_inv,
+            grad_norm,
+            state.phase(),
+            nbrs.indptr,
+            nbrs.indices,
+            box.period_array(),
+            self.kernel.kid,
+            self.ndim,
+            mask,
+            sum_e,
+            sum_w,
+        )
+
+    def _pair_cache(self, state, nbrs, box, geo, xi, want_dvdx, grad_e, dvdx):
+        """The implicit solver's per-pair cache (:func:`._kernels.pair_cache_kernel`): the
+        pairs that enter the sums, in a compact CSR list, with a gradient coefficient and the
+        pair geometry each (20 bytes per pair); fills grad_e (and dvdx if ``want_dvdx``) for
+        energies ``xi`` in the same pass. Returns (indptr, neighbour, grad_coef, geometry,
+        period)."""
+        h_inv, grad_norm = geo
+        n = state.n
+        period = box.period_array()
+        phase = state.phase()
+        counts = np.empty(n, dtype=np.int64)
+        _kernels.pair_count_kernel(
+            state.x, h_inv, phase, nbrs.indptr, nbrs.indices, period, self.kernel.kid, counts
+        )
+        cache_indptr = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(counts, out=cache_indptr[1:])
+        pairs = int(cache_indptr[-1])
+        cache_b = np.empty(pairs, dtype=np.int32)
+        grad_coef = np.empty(pairs)
+        geometry = np.empty(pairs)
+        _kernels.pair_cache_kernel(
+            state.x,
+            state.v,
+            state.m,
+            state.rho,
+            state.omega,
+            xi,
+            h_inv,
+            grad_norm,
+            phase,
+            nbrs.indptr,
+            nbrs.indices,
+            period,
+            self.kernel.kid,
+            self.ndim,
+            want_dvdx,
+            cache_indptr,
+            cache_b,
+            grad_coef,
+            geometry,
+            grad_e,
+            dvdx,
+        )
+        return cache_indptr, cache_b, grad_coef, geometry, period
+
+    def _cached_gradients(self, state, cache, xi, mask, grad_e):
+        cache_indptr, cache_b, grad_coef, _, period = cache
+        _kernels.cached_gradient_kernel(
+            state.x, state.rho, xi, period, cache_indptr, cache_b, grad_coef, mask, grad_e
+        )
+
+    def _cached_sums(self, state, cache, xi, diff_coef, mask, sum_e, sum_w):
+        cache_indptr, cache_b, _, geometry, _ = cache
+        _kernels.cached_sums_kernel(
+            state.rho, xi, diff_coef, cache_indptr, cache_b, geometry, mask, sum_e, sum_w
+        )
+
+    def _evaluate(self, state, nbrs, box, geo, xi, want_dvdx=None, dvdx=None):
+        """Gradient, limiter, diffusion coefficients and work coefficients of every particle
+        for radiation energies ``xi`` (opacities as stored). Returns (grad_e, dvdx,
+        diff_coef, work)."""
+        n = state.n
+        if want_dvdx is None:
+            want_dvdx = self.params.radiation_pressure
+        grad_e = np.zeros((n, 3))
+        if dvdx is None:
+            dvdx = np.zeros((n, 9))
+            compute_dvdx = want_dvdx
+        else:
+            compute_dvdx = False
+        ones = np.ones(n, dtype=np.uint8)
+        self._gradients(state, nbrs, box, geo, xi, ones, compute_dvdx, grad_e, dvdx)
+        diff_coef = np.empty(n)
+        work = np.zeros(n)
+        self._limiter(state, xi, grad_e, dvdx, ones, diff_coef, work)
+        return grad_e, dvdx, diff_coef, work
+
+    def _exchange(self, state, dt, active):
+        """Gas-radiation exchange alone over dt, per particle by backward Euler
+        (docs/radiation.md eq. 15 without diffusion; Phantom's update_radenergy)."""
+        if not self.params.exchange or dt <= 0.0:
+            return
+        n = state.n
+        xi = state["radiation_energy"]
+        zeros = np.zeros(n)
+        xi_new = np.empty(n)
+        u_new = np.empty(n)
+        _kernels.local_update_kernel(
+            xi,
+            state.u,
+            xi,
+            state.u,
+            zeros,
+            zeros,
+            zeros,
+            state.rho,
+            state["planck_opacity"],
+            self.cv,
+            self.a_rad,
+            self.c,
+            dt,
+            True,
+            active,
+            xi_new,
+            u_new,
+        )
+        xi[:] = xi_new
+        state.u[:] = u_new
+
+    def _check_gamma(self, state):
+        """hydro's pressure must be (gamma - 1) rho u with this module's gamma, or T = u/c_v
+        is not the temperature of the gas that hydro evolves."""
+        gas = state.u > 0.0
+        if not np.any(gas):
+            return
+        ratio = state["pressure"][gas] / (state.rho[gas] * state.u[gas])
+        expected = self.params.gamma - 1.0
+        if not np.allclose(ratio, expected, rtol=1e-10, atol=0.0):
+            raise ValueError(
+                "radiation.gamma = "
+                f"{self.params.gamma:g} does not match the gas: hydro's pressure gives "
+                f"P/(rho u) = {float(np.median(ratio)):g}; radiation needs hydro.eos = "
+                "adiabatic with hydro.gamma = radiation.gamma"
+            )
+
+    # --- hooks ------------------------------------------------------------------------------
+    def prepare(self, state):
+        self._check_gamma(state)
+        self._opacities(state)
+
+    def compute_derivatives(self, state, nbrs, box, derivs):
+        geo = self._geometry(state, nbrs)
+        xi = state["radiation_energy"]
+        self._held_cache = None
+        if self.params.integrator == "implicit":
+            # positions, h, rho and Omega stay as they are until the implicit solve at the end
+            # of the step: build its pair cache here, with grad E for the force in the same
+            # pass, and hand both to the solve (which recomputes grad v, the kick having
+            # changed v, from the cache)
+            n = state.n
+            grad_e = np.zeros((n, 3))
+            dvdx = np.zeros((n, 9))
+            cache = self._pair_cache(state, nbrs, box, geo, xi, False, grad_e, dvdx)
+            diff_coef = np.empty(n)
+            work = np.zeros(n)
+            self._limiter(state, xi, grad_e, dvdx, np.ones(n, dtype=np.uint8), diff_coef, work)
+            self._held_cache = _HeldCache(
+                nbrs, state.x.copy(), state.h.copy(), xi.copy(), cache, grad_e.copy()
+            )
+        else:
+            # the work term enters here only when the leapfrog evolves xi; the operator-split
+            # integrators evaluate it themselves, so the force alone needs no velocity gradient
+            want_dvdx = self.leapfrog and self.params.radiation_pressure
+            grad_e, dvdx, diff_coef, work = self._evaluate(state, nbrs, box, geo, xi, want_dvdx)
+        active = self._active(state)
+        if self.params.radiation_pressure:
+            _kernels.force_kernel(state.rho, state["flux_limiter"], grad_e, active, derivs.a)
+            # radiation stiffens the gas: c^2 -> c_s^2 + 4 P_rad/(3 rho), P_rad = E/3
+            # (as Phantom's force.F90, after Commercon et al. 2011)
+            vwave = np.sqrt(state["sound_speed"] ** 2 + (4.0 / 9.0) * np.maximum(xi, 0.0))
+            np.maximum(derivs.signal_speed, vwave, out=derivs.signal_speed)
+        if self.params.integrator == "sts":
+            self._sts_dt_exp = self._sts_explicit_limit(state, nbrs, box, geo, diff_coef, work)
+        if self.leapfrog:
+            rate = np.zeros(state.n)
+            self._rate(state, nbrs, box, geo, xi, diff_coef, work, active, rate)
+            derivs.rate(RADIATION_ENERGY.name, (state.n,))[:] += rate
+
+    def timestep(self, state, derivs):
+        p = self.params
+        if self.leapfrog:
+            return self._explicit_timestep(state)
+        if p.integrator == "sts" and p.sts_substeps > 0:
+            # one super-step cycle of N substeps on the explicit stability limit of the
+            # operator (Gershgorin, computed with the derivatives): STS is first order in the
+            # cycle length, so the cycle also bounds the step
+            return sts_superstep(p.sts_substeps, p.sts_nu) * self._sts_dt_exp
+        return math.inf
+
+    def _explicit_timestep(self, state, diff_coef=None) -> float:
+        if diff_coef is None:
+            diff_coef = self.c * state["flux_limiter"] / (state["opacity"] * state.rho)
+        out = np.empty(state.n)
+        _kernels.timestep_kernel(state.h, diff_coef, self.params.zeta, self._active(state), out)
+        return float(out.min()) if out.size else math.inf
+
+    def implicit_update(self, state, nbrs, box, dt):
+        p = self.params
+        active = self._active(state)
+        if p.integrator == "implicit":
+            self.last_solve = self._implicit(state, nbrs, box, dt, active)
+        elif p.integrator == "sts":
+            self.last_solve = self._sts(state, nbrs, box, dt, active)
+        elif p.subcycle:
+            self.last_solve = self._subcycle(state, nbrs, box, dt, active)
+        else:
+            self._exchange(state, dt, active)
+            self.last_solve = SolveReport("explicit")
+
+    def implicit_operator(self, state, nbrs, box) -> dict:
+        """The flux and the diffusion + work part of d xi/dt of the current state, evaluated
+        the way one sweep of the implicit solver evaluates them (the sums of docs eq. 14, with
+        the iterate equal to the state). For comparison with the explicit derivatives
+        (validation.md §2.8).
+
+        Returns
+        -------
+        dict
+            ``flux`` (n, 3); ``rate`` (n,), sum_e - (sum_w + W) xi for gas particles and 0
+            for the others; ``sum_e`` and ``sum_w`` (n,), the two sums (their size sets the
+            round-off of ``rate``, a difference of the two).
+        """
+        n = state.n
+        geo = self._geometry(state)
+        active = self._active(state)
+        ones = np.ones(n, dtype=np.uint8)
+        xi = state["radiation_energy"]
+        grad_e = np.zeros((n, 3))
+        dvdx = np.zeros((n, 9))
+        diff_coef = np.empty(n)
+        work = np.zeros(n)
+        self._opacities(state)
+        cache = self._pair_cache(
+            state, nbrs, box, geo, xi, self.params.radiation_pressure, grad_e, dvdx
+        )
+        self._limiter(state, xi, grad_e, dvdx, ones, diff_coef, work)
+        sum_e = np.zeros(n)
+        sum_w = np.zeros(n)
+        self._cached_sums(state, cache, xi, diff_coef, active, sum_e, sum_w)
+        rate = np.where(active == 1, sum_e - (sum_w + work) * xi, 0.0)
+        return {
+            "flux": state["radiation_flux"].copy(),
+            "rate": rate,
+            "sum_e": sum_e,
+            "sum_w": sum_w,
+        }
+
+    def energies(self, state):
+        return {"radiation": float(np.sum(state.m * state["radiation_energy"]))}
+
+    def scheme_attributes(self):
+        p = self.params
+        return {
+            "Radiation scheme": "Flux-limited diffusion (Whitehouse & Bate 2004)",
+            "Radiation integrator": p.integrator + (" (sub-cycled)" if p.subcycle else ""),
+            "Radiation flux limiter": "Levermore & Pomraning 1981" if p.flux_limiter else "none",
+            "Radiation opacity model": p.opacity_model,
+            "Radiation reduced speed of light factor": p.reduced_c,
+        }
+
+    # --- operator-split integrators -----------------------------------------------------------
+    def _subcycle(self, state, nbrs, box, dt, active):
+        """Explicit radiation sub-cycled inside the hydro step: Heun (RK2) steps of the
+        diffusion and work terms of at most dt_rad, each followed by the exchange
+        (:func:`._kernels.subcycle_driver`)."""
+        p = self.params
+        h_inv, grad_norm = self._geometry(state)
+        substeps = _kernels.subcycle_driver(
+            state.x,
+            state.v,
+            state.m,
+            state.rho,
+            state.omega,
+            state.h,
+            h_inv,
+            grad_norm,
+            state.phase(),
+            nbrs.indptr,
+            nbrs.indices,
+            box.period_array(),
+            self.kernel.kid,
+            self.ndim,
+            p.radiation_pressure,
+            p.flux_limiter,
+            self.c,
+            self.a_rad,
+            self.cv,
+            self.opacity_model,
+            self.opacity_constants,
+            p.planck_ratio,
+            p.zeta,
+            p.exchange,
+            active,
+            dt,
+            state["radiation_energy"],
+            state.u,
+            state["opacity"],
+            state["planck_opacity"],
+            state["flux_limiter"],
+            state["eddington_factor"],
+            state["radiation_flux"],
+        )
+        return SolveReport("subcycle", iterations=int(substeps))
+
+    def _sts(self, state, nbrs, box, dt, active):
+        """Super time-stepping over dt (Alexiades et al. 1996; Commercon et al. 2011): cycles of
+        N forward-Euler substeps tau_j of the diffusion and work terms with coefficients frozen
+        at the start of the step, then the exchange. The explicit limit is the Gershgorin bound
+        2 / max_a (|B_a + W_a| + sum_b w_ab rho_b) of the frozen operator, which makes every
+        cycle stable (docs/radiation.md eqs. 18-19)."""
+        p = self.params
+        geo = self._geometry(state, nbrs)
+        xi = state["radiation_energy"]
+        _, _, diff_coef, work = self._evaluate(state, nbrs, box, geo, xi)
+        n = state.n
+        dt_exp = self._sts_explicit_limit(state, nbrs, box, geo, diff_coef, work)
+        substeps = 0
+        if dt_exp < math.inf:
+            if p.sts_substeps > 0:
+                n_sub = p.sts_substeps
+            else:
+                # Commercon et al. (2011): the fewest substeps whose cycle spans the step
+                n_sub = 1
+                while n_sub < 1000 and sts_superstep(n_sub, p.sts_nu) * dt_exp < dt:
+                    n_sub += 1
+            tau_unit = sts_substeps(n_sub, p.sts_nu)  # in units of dt_exp
+            cycle = float(np.sum(tau_unit)) * dt_exp
+            cycles = max(1, math.ceil(dt / cycle * (1.0 - 1e-12)))
+            # shrink the explicit step so that the cycles end exactly at dt
+            scale = dt / (cycles * float(np.sum(tau_unit)))
+            rate = np.zeros(n)
+            for _ in range(cycles):
+                for tau in tau_unit * scale:
+                    self._rate(state, nbrs, box, geo, xi, diff_coef, work, active, rate)
+                    xi += tau * rate
+                    substeps += 1
+        self._exchange(state, dt, active)
+        return SolveReport("sts", iterations=substeps)
+
+    def _sts_explicit_limit(self, state, nbrs, box, geo, diff_coef, work) -> float:
+        """The explicit stability limit of the frozen diffusion + work operator, 2 / lambda_max
+        with lambda_max bounded by Gershgorin, max_a (abs(B_a + W_a) + sum_b w_ab rho_b)
+        (within 4% of the largest eigenvalue on a 1D cubic-kernel lattice): the Delta t_exp of
+        Alexiades et al. (1996) on which the substeps (docs/radiation.md eq. 18) are built."""
+        n = state.n
+        active = self._active(state)
+        sum_e = np.zeros(n)
+        sum_w = np.zeros(n)
+        self._sums(state, nbrs, box, geo, np.ones(n), diff_coef, active, sum_e, sum_w)
+        bound = np.abs(sum_w + work) + sum_e
+        lam_max = float(np.max(bound[active == 1])) if np.any(active) else 0.0
+        return 2.0 / lam_max if lam_max > 0.0 else math.inf
+
+    def _implicit(self, state, nbrs, box, dt, active):
+        """Backward Euler on (xi, u) together (Whitehouse, Bate & Monaghan 2005), iterated
+        in gather form until every particle's residual is below ``tol``.
+
+        Each sweep evaluates, for the current iterate, the opacities, the gradients, limiter
+        and work coefficients, the diffusion sums and the residual of every particle whose
+        inputs changed; particles whose residual exceeds ``tol`` then get a new (xi, u) from
+        the backward-Euler equations with their neighbours held fixed (the Jacobi step of
+        WBM05), and only they: converged particles are not iterated. A changed particle makes
+        its neighbours' gradients and, one hop further, their diffusion sums stale, so those
+        are re-evaluated in the next sweep. The converged state is written in conservative
+        form (docs/radiation.md eq. 16): total energy is conserved to round-off, and the
+        correction to the iterate is at most ``tol`` by the convergence test.
+        """
+        p = self.params
+        n = state.n
+        geo = self._geometry(state)
+        xi_old = state["radiation_energy"].copy()
+        u_old = state.u.copy()
+        xi_it = xi_old.copy()
+        u_it = u_old.copy()
+        xi_next = np.empty(n)
+        u_next = np.empty(n)
+        ones = np.ones(n, dtype=np.uint8)
+        grad_e = np.zeros((n, 3))
+        dvdx = np.zeros((n, 9))
+        diff_coef = np.empty(n)
+        work = np.zeros(n)
+        sum_e = np.zeros(n)
+        sum_w = np.zeros(n)
+        xi_cons = xi_old.copy()
+        residual = np.zeros(n)
+        mask_grad = ones.copy()
+        mask_sum = active.copy()
+        # positions, h, rho and Omega are fixed during the solve: the sweeps read the kernel
+        # factors from a per-pair cache, filled with the first gradients in one pass (or
+        # taken from compute_derivatives when nothing it depends on has changed since)
+        held, self._held_cache = self._held_cache, None
+        if held is not None and held.matches(state, nbrs):
+            cache = held.cache
+            if np.array_equal(held.xi, xi_it):
+                grad_e[:] = held.grad_e
+            else:
+                self._cached_gradients(state, cache, xi_it, ones, grad_e)
+            if p.radiation_pressure:
+                _kernels.cached_velocity_gradient_kernel(
+                    state.x, state.v, cache[4], cache[0], cache[1], cache[2], dvdx
+                )
+        else:
+            cache = self._pair_cache(
+                state, nbrs, box, geo, xi_it, p.radiation_pressure, grad_e, dvdx
+            )
+        updated = []
+        converged = False
+        iterations = 0
+        max_residual = 0.0
+        unconverged = np.zeros(n, dtype=np.uint8)
+        accel = _ChebyshevControl(
+            self._jacobi_radius(state, nbrs, cache, xi_it, grad_e, dvdx, dt)
+            if p.chebyshev and p.solver == "jacobi"
+            else 0.0,
+            n,
+            (
+                u_old,
+                state.rho,
+                state["planck_opacity"],
+                self.cv,
+                self.a_rad,
+                self.c,
+                dt,
+                p.exchange,
+            ),
+        )
+        for iterations in range(1, p.max_iterations + 1):
+            self._opacities(state, u_it)
+            if iterations > 1:
+                self._cached_gradients(state, cache, xi_it, mask_grad, grad_e)
+            self._limiter(state, xi_it, grad_e, dvdx, mask_grad, diff_coef, work)
+            self._cached_sums(state, cache, xi_it, diff_coef, mask_sum, sum_e, sum_w)
+            self._residual(
+                state,
+                xi_old,
+                u_old,
+                xi_it,
+                u_it,
+                sum_e,
+                sum_w,
+                work,
+                dt,
+                mask_sum,
+                xi_cons,
+                residual,
+            )
+            np.greater(residual, p.tol, out=unconverged, where=active == 1)
+            unconverged &= active
+            max_residual = float(residual[active == 1].max()) if np.any(active) else 0.0
+            if iterations == 1:
+                # always one backward-Euler sweep: the old state passing the test only means
+                # that an explicit step would change it by less than tol
+                unconverged[:] = active
+            elif not unconverged.any():
+                converged = True
+                break
+            updated.append(int(np.count_nonzero(unconverged)))
+            if p.solver == "direct":
+                self._direct_update(
+                    state,
+                    cache,
+                    xi_old,
+                    u_old,
+                    xi_it,
+                    u_it,
+                    sum_w,
+                    work,
+                    diff_coef,
+                    dt,
+                    active,
+                    xi_next,
+                    u_next,
+                )
+                unconverged[:] = active
+                xi_it, xi_next = xi_next, xi_it
+                u_it, u_next = u_next, u_it
+                mask_grad[:] = 1
+                mask_sum[:] = active
+                continue
+            _kernels.local_update_kernel(
+                xi_old,
+                u_old,
+                xi_it,
+                u_it,
+                sum_e,
+                sum_w,
+                work,
+                state.rho,
+                state["planck_opacity"],
+                self.cv,
+                self.a_rad,
+                self.c,
+                dt,
+                p.exchange,
+                unconverged,
+                xi_next,
+                u_next,
+            )
+            if accel.apply(max_residual, unconverged, xi_it, u_it, xi_next, u_next):
+                # the acceleration diverged: back to the best iterate, every particle stale
+                accel.restore(xi_next, u_next)
+                unconverged[:] = active
+            xi_it, xi_next = xi_next, xi_it
+            u_it, u_next = u_next, u_it
+            _kernels.spread_kernel(unconverged, nbrs.indptr, nbrs.indices, ones, mask_grad)
+            _kernels.spread_kernel(mask_grad, nbrs.indptr, nbrs.indices, active, mask_sum)
+        # converged particles take the conservative form; an unconverged one keeps its iterate
+        # (its conservative value carries the whole residual)
+        good = (active == 1) & (unconverged == 0) & (xi_cons >= 0.0)
+        kept = int(np.count_nonzero((active == 1) & ~good))
+        xi_final = np.where(good, xi_cons, xi_it)
+        state["radiation_energy"][:] = xi_final
+        state.u[:] = u_it
+        report = SolveReport(
+            "implicit",
+            iterations=iterations,
+            converged=converged,
+            max_change=max_residual,
+            updated=tuple(updated),
+            kept_iterate=kept,
+        )
+        if converged:
+            logger.info(
+                "radiation implicit: converged in %d iterations (largest residual %.2e, tol %.1e)",
+                iterations,
+                max_residual,
+                p.tol,
+            )
+        else:
+            msg = (
+                f"radiation implicit solve did not converge in {iterations} iterations "
+                f"(largest residual {max_residual:.3e} > tol {p.tol:.1e}, "
+                f"{int(np.count_nonzero(unconverged))} particles unconverged); continuing with "
+                "the last iterate"
+            )
+            logger.warning(msg)
+            warnings.warn(msg, ImplicitRadiationWarning, stacklevel=3)
+        return report
+
+    def _direct_update(
+        self,
+        state,
+        cache,
+        xi_old,
+        u_old,
+        xi_it,
+        u_it,
+        sum_w,
+        work,
+        diff_coef,
+        dt,
+        active,
+        xi_next,
+        u_next,
+    ):
+        """One Newton step of the backward-Euler equations of all particles together: the
+        system of :func:`._kernels.linear_system_kernel` (docs/radiation.md eq. 24), solved by
+        sparse LU (SuperLU through scipy), then u of each particle from its own gas equation.
+        D, lambda, f and W are those of the current iterate (Picard in the limiter)."""
+        from scipy.sparse import csr_matrix, diags
+        from scipy.sparse.linalg import spsolve
+
+        p = self.params
+        n = state.n
+        cache_indptr, cache_b, _, geometry, _ = cache
+        data = np.empty(cache_b.shape[0])
+        diag = np.empty(n)
+        rhs = np.empty(n)
+        _kernels.linear_system_kernel(
+            xi_old,
+            u_old,
+            xi_it,
+            u_it,
+            sum_w,
+            work,
+            state.rho,
+            state["planck_opacity"],
+            diff_coef,
+            cache_indptr,
+            cache_b,
+            geometry,
+            self.cv,
+            self.a_rad,
+            self.c,
+            dt,
+            p.exchange,
+            active,
+            data,
+            diag,
+            rhs,
+        )
+        # duplicate (a, b) entries (periodic images) are summed, as the sums of eq. 14 do
+        matrix = csr_matrix((data, cache_b, cache_indptr), shape=(n, n)) + diags(diag)
+        xi_next[:] = np.maximum(spsolve(matrix.tocsc(), rhs), 0.0)
+        u_next[:] = u_it
+        if p.exchange:
+            _kernels.gas_update_kernel(
+                xi_next,
+                u_old,
+                state.rho,
+                state["planck_opacity"],
+                self.cv,
+                self.a_rad,
+                self.c,
+                dt,
+                active,
+                u_next,
+            )
+
+    def _jacobi_radius(self, state, nbrs, cache, xi, grad_e, dvdx, dt) -> float:
+        """Upper bound of the spectral radius of the Jacobi iteration for the diffusion
+        operator at the start of the step (Gershgorin; docs/radiation.md eq. 17)."""
+        n = state.n
+        active = self._active(state)
+        diff_coef = np.empty(n)
+        work = np.zeros(n)
+        ones = np.ones(n, dtype=np.uint8)
+        self._opacities(state)
+        self._limiter(state, xi, grad_e, dvdx, ones, diff_coef, work)
+        sum_one = np.zeros(n)
+        sum_w = np.zeros(n)
+        self._cached_sums(state, cache, np.ones(n), diff_coef, active, sum_one, sum_w)
+        out = np.zeros(n)
+        _kernels.jacobi_radius_kernel(sum_one, sum_w, dt, active, out)
+        return float(min(out.max(), 1.0)) if n else 0.0
+
+    def _residual(
+        self, state, xi_old, u_old, xi, u, sum_e, sum_w, work, dt, mask, xi_cons, residual
+    ):
+        _kernels.residual_kernel(
+            xi_old,
+            u_old,
+            xi,
+            u,
+            sum_e,
+            sum_w,
+            work,
+            state.rho,
+            state["planck_opacity"],
+            self.cv,
+            self.a_rad,
+            self.c,
+            dt,
+            self.params.exchange,
+            mask,
+            xi_cons,
+            residual,
+        )

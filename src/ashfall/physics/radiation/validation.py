@@ -1,0 +1,666 @@
+"""Radiation validation: measurements shared by the tests and ``make validate`` (validation.md §2).
+
+:func:`validation_rows` runs the radiation problems at production resolution and returns one row
+per check, ``(problem, measured, threshold, passed, notes, png)``, writing a PNG per problem. The
+helpers run a problem and measure what the rows and tests/physics/test_radiation.py compare;
+the thresholds are the tests' (which cite validation.md).
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from ashfall.state.particles import PARTICLE_TYPES
+
+GAS = PARTICLE_TYPES["gas"]
+
+
+def simulation(setup, **params):
+    """A Simulation of a built-in setup, without a progress bar."""
+    from ashfall.config import resolve_config
+    from ashfall.simulation import Simulation
+
+    params.setdefault("progress", False)
+    return Simulation(resolve_config(setup, **params))
+
+
+def radiation_module(sim):
+    return next(m for m in sim.modules if m.name == "radiation")
+
+
+# --------------------------------------------------------------------------------------------
+# Measurements
+# --------------------------------------------------------------------------------------------
+
+
+def exchange_steps(tmax, implicit):
+    """Time steps of Phantom's test_exchange_terms (validation.md §2.2): dt = max(1e-18 s,
+    0.05 t) for the explicit scheme, 40 log-spaced times from 1e-18 s to t_end for the implicit
+    one; the last step ends at tmax."""
+    if implicit:
+        times = np.logspace(-18.0, np.log10(tmax), 40)
+        times[-1] = tmax
+        return list(np.diff(np.concatenate([[0.0], times])))
+    t, steps = 0.0, []
+    while t < tmax * (1.0 - 1e-14):
+        dt = min(max(1e-18, 0.05 * t), tmax - t)
+        steps.append(dt)
+        t += dt
+    return steps
+
+
+def exchange_run(integrator, gas_energy_density, **params):
+    """The thermal-relaxation box driven through Phantom's time steps by the radiation
+    module's own update (the gas is static and uniform: nothing else acts).
+
+    Returns
+    -------
+    dict
+        ``times`` [s], ``e_gas`` [erg/cm^3] after each step, the stiff-ODE reference
+        ``e_ref`` at those times, the equilibrium of the particles' own density and energies
+        ``e_eq``, and ``sim``.
+    """
+    from ashfall.analytic.radiation import exchange_equilibrium, exchange_ode
+
+    sim = simulation(
+        "thermal_relaxation",
+        integrator=integrator,
+        gas_energy_density=gas_energy_density,
+        **params,
+    )
+    rad = radiation_module(sim)
+    p = sim.config.sections["setup"]
+    s = sim.state
+    to_cgs = sim.units.cgs_factor(M=1, L=-1, t=-2)
+    steps = exchange_steps(p.tmax, integrator == "implicit")
+    e_gas = []
+    for dt in steps:
+        rad.implicit_update(s, sim.nbrs, sim.box, dt)
+        e_gas.append(s.u[0] * s.rho[0] * to_cgs)
+    times = np.cumsum(steps)
+    e_ref, _ = exchange_ode(
+        p.rho, p.opacity, gas_energy_density, p.radiation_energy_density, times, p.gamma, p.mu
+    )
+    rho_cgs = s.rho[0] * sim.units.cgs_factor(M=1, L=-3)
+    e_eq = exchange_equilibrium(
+        rho_cgs,
+        gas_energy_density * rho_cgs / p.rho,
+        p.radiation_energy_density * rho_cgs / p.rho,
+        p.gamma,
+        p.mu,
+    )
+    return {"times": times, "e_gas": np.array(e_gas), "e_ref": e_ref, "e_eq": e_eq, "sim": sim}
+
+
+def sine_decay_errors(sim, dt=None):
+    """Run a radiation_diffusion simulation to tmax and return max_x |xi - xi_exact| / xi0
+    after every step (steps of ``dt``, or the run's own)."""
+    from ashfall.setups import radiation_diffusion
+
+    p = sim.config.sections["setup"]
+    errors = []
+    while sim.time < sim.tmax * (1.0 - 1e-12):
+        sim.step(min(sim.dt if dt is None else dt, sim.tmax - sim.time))
+        sim.dt = sim.timestep()
+        ref = radiation_diffusion.exact(p, sim.time, sim.state.x[:, 0])
+        xi = sim.state["radiation_energy"]
+        errors.append(np.max(np.abs(xi - ref["radiation_energy"])) / ref["xi0"])
+    return np.array(errors)
+
+
+def sine_l2(sim, decay=None):
+    """L2 of (xi - xi_exact)/xi0 at the end of a radiation_diffusion run; with ``decay`` the
+    run stops at k^2 D t = decay instead of its tmax."""
+    from ashfall.setups import radiation_diffusion
+
+    p = sim.config.sections["setup"]
+    if decay is not None:
+        d = radiation_diffusion.diffusion_coefficient(p, sim.units)
+        k = radiation_diffusion.wavenumber(p)
+        sim.tmax = decay / (k**2 * d)
+        sim.dtout = sim.tmax
+    sim.run(None)
+    ref = radiation_diffusion.exact(p, sim.time, sim.state.x[:, 0])
+    dev = (sim.state["radiation_energy"] - ref["radiation_energy"]) / ref["xi0"]
+    return float(np.sqrt(np.mean(dev**2)))
+
+
+def sts_sine_l2(nu, substeps=10, step_in_dt_exp=None, nx=32):
+    """L2 of (xi - xi_exact)/xi0 of the sine (validation.md §2.9 b) under super time-stepping
+    at k^2 D t = 2.98, either with N = ``substeps`` per cycle and the run's own steps (one
+    cycle of N substeps on the explicit limit, or the output interval), or, with
+    ``step_in_dt_exp``, with N chosen per step (``sts_substeps = 0``, Commercon et al. 2011)
+    and a fixed step of that many explicit stability limits Delta t_exp (the superstep
+    spanning a hydro step of that length). Returns (L2, sim)."""
+    from ashfall.setups import radiation_diffusion
+
+    sim = simulation(
+        "radiation_diffusion",
+        nx=nx,
+        integrator="sts",
+        **{
+            "radiation.sts_substeps": 0 if step_in_dt_exp else substeps,
+            "radiation.sts_nu": nu,
+        },
+    )
+    if step_in_dt_exp is None:
+        return sine_l2(sim), sim
+    dt = step_in_dt_exp * radiation_module(sim)._sts_dt_exp
+    sine_decay_errors(sim, dt)
+    p = sim.config.sections["setup"]
+    ref = radiation_diffusion.exact(p, sim.time, sim.state.x[:, 0])
+    dev = (sim.state["radiation_energy"] - ref["radiation_energy"]) / ref["xi0"]
+    return float(np.sqrt(np.mean(dev**2))), sim
+
+
+def pulse_l1(nx, **params):
+    """L1 of (xi - xi_exact)/xi0 of the Gaussian pulse (limiter and exchange off) at its tmax,
+    xi0 the initial peak excess; returns (L1, sim)."""
+    from ashfall.setups import radiation_pulse
+
+    params.setdefault("limiter", "off")
+    sim = simulation("radiation_pulse", nx=nx, **params)
+    sim.run(None)
+    p = sim.config.sections["setup"]
+    ref = radiation_pulse.exact(p, sim.time, sim.state.x[:, 0])
+    xi0 = p.amplitude * ref["xi_background"]
+    l1 = np.mean(np.abs(sim.state["radiation_energy"] - ref["radiation_energy"])) / xi0
+    return float(l1), sim
+
+
+def thin_front(reduced_c=1.0, nx=50, light_distance=0.3):
+    """Phantom's radiation-pulse shock tube (validation.md §2.5; radiation_pulse with the step
+    profile), sub-cycled explicit FLD with the limiter on, until c_hat t = ``light_distance``
+    cm (Phantom: 0.3 cm at t = 1e-11 s).
+
+    Returns
+    -------
+    dict
+        ``x_front`` (where xi crosses half-way between the two states, right of x = 0), ``ct``,
+        ``h``, ``beyond`` (largest (xi - xi_low)/(jump) beyond c t + 3h), ``flux_ratio``
+        (max |F| / (c_hat E)), and the sorted profile ``x``, ``xi``, ``xi_low``, ``xi_high``.
+    """
+    from ashfall.physics.radiation.formulas import speed_of_light
+    from ashfall.setups import radiation_pulse
+    from ashfall.setups.thermal_relaxation import CGS
+
+    c_hat = reduced_c * speed_of_light(CGS)
+    sim = simulation(
+        "radiation_pulse",
+        profile="step",
+        rho=0.025,
+        opacity=0.4,
+        amplitude=9.0,
+        temperature=1072.0,
+        limiter="on",
+        exchange="on",
+        reduced_c=reduced_c,
+        nx=nx,
+        tmax=light_distance / c_hat,
+        **{"radiation.subcycle": True},
+    )
+    sim.dtout = sim.tmax
+    sim.run(None)
+    s = sim.state
+    p = sim.config.sections["setup"]
+    lo = radiation_pulse.xi_background(p)
+    hi = lo * (1.0 + p.amplitude)
+    order = np.argsort(s.x[:, 0])
+    x_all, xi_all = s.x[order, 0], s["radiation_energy"][order]
+    gas = s.ptype[order] == GAS
+    right = gas & (x_all > 0.0)
+    x, xi = x_all[right], xi_all[right]
+    half = 0.5 * (lo + hi)
+    i = int(np.argmax(xi < half))
+    x_front = x[i - 1] + (half - xi[i - 1]) * (x[i] - x[i - 1]) / (xi[i] - xi[i - 1])
+    ct = c_hat * sim.time
+    h = float(np.median(s.h[s.ptype == GAS]))
+    beyond = x > ct + 3.0 * h
+    level = float(np.max((xi[beyond] - lo) / (hi - lo))) if beyond.any() else 0.0
+    flux = np.linalg.norm(s["radiation_flux"], axis=1)
+    flux_ratio = float(np.max(flux / (c_hat * s.rho * s["radiation_energy"])))
+    return {
+        "x_front": float(x_front),
+        "ct": ct,
+        "h": h,
+        "beyond": level,
+        "flux_ratio": flux_ratio,
+        "x": x_all,
+        "xi": xi_all,
+        "xi_low": lo,
+        "xi_high": hi,
+        "sim": sim,
+    }
+
+
+def shock_plateau(opacity, nx, tmax, **params):
+    """Run the radiative shock and measure the post-shock plateau on the x > 0 side.
+
+    The plateau is the middle of the shocked region, 0.3 x_s < x < 0.7 x_s, clear of the
+    wall-heating spike at x = 0 and of the shock front; x_s is where the density crosses
+    half-way between its peak and the inflow value.
+
+    Returns
+    -------
+    dict
+        ``compression`` rho_2/rho_1, ``temperature`` T_2 [K], ``x_shock`` (code units), the
+        profile ``x``, ``compression_profile``, ``temperature_profile``, the exact states
+        ``states``, and ``sim``, ``wall`` [s], ``iterations`` (per step).
+    """
+    from ashfall.setups import radiative_shock
+
+    sim = simulation("radiative_shock", nx=nx, opacity=opacity, tmax=tmax, **params)
+    rad = radiation_module(sim)
+    p = sim.config.sections["setup"]
+    iterations = []
+    t0 = time.perf_counter()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        while sim.time < sim.tmax * (1.0 - 1e-12):
+            dt = min(sim.dt, sim.tmax - sim.time)
+            sim.step(dt)
+            if p.inflow:
+                radiative_shock.advance_inflow(sim.state, dt)
+                sim.compute_derivatives()
+            sim.dt = sim.timestep()
+            iterations.append(rad.last_solve.iterations)
+    wall = time.perf_counter() - t0
+    s = sim.state
+    p = sim.config.sections["setup"]
+    gas = (s.ptype == GAS) & (s.x[:, 0] > 0.0)
+    x = s.x[gas, 0]
+    compression = s.rho[gas] * sim.units.cgs_factor(M=1, L=-3) / p.rho
+    temp = s.u[gas] / rad.cv
+    order = np.argsort(x)
+    x, compression, temp = x[order], compression[order], temp[order]
+    x_shock = float(x[int(np.argmax(compression < 0.5 * (compression.max() + 1.0)))])
+    plateau = (x > 0.3 * x_shock) & (x < 0.7 * x_shock)
+    ref = radiative_shock.exact(p, sim.time)
+    return {
+        "compression": float(np.mean(compression[plateau])),
+        "temperature": float(np.mean(temp[plateau])),
+        "x_shock": x_shock,
+        "h_upstream": float(np.median(s.h[gas][np.abs(s.x[gas, 0]) > 2.0 * x_shock])),
+        "x": x,
+        "compression_profile": compression,
+        "temperature_profile": temp,
+        "states": ref["states"],
+        "exact": ref,
+        "sim": sim,
+        "wall": wall,
+        "iterations": iterations,
+        "warnings": len(caught),
+    }
+
+
+# --------------------------------------------------------------------------------------------
+# The report
+# --------------------------------------------------------------------------------------------
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _rows_exchange(out, thresholds):
+    plt = _plt()
+    rows = []
+    fig, ax = plt.subplots(figsize=(5, 3.6))
+    for integrator in ("explicit", "implicit"):
+        tol = thresholds["exchange_" + integrator]
+        for e0, name in ((1e10, "cooling"), (1e2, "heating")):
+            r = exchange_run(integrator, e0)
+            rel = abs(r["e_gas"][-1] - r["e_ref"][-1]) / r["e_ref"][-1]
+            sign = -1.0 if e0 > r["e_eq"] else 1.0
+            monotone = bool(np.all(sign * np.diff(r["e_gas"]) >= -1e-12 * r["e_eq"]))
+            no_over = bool(np.all(sign * (r["e_gas"] - r["e_eq"]) <= 1e-12 * r["e_eq"]))
+            rows.append(
+                (
+                    f"Exchange ({name}, {integrator}, {len(r['times'])} steps), e_gas(5e-7 s)",
+                    rel,
+                    f"≤ {tol:g} vs Radau ODE",
+                    bool(rel <= tol and monotone and no_over),
+                    f"monotone {monotone}, no overshoot {no_over}",
+                    "radiation_exchange.png",
+                )
+            )
+            style = "-" if integrator == "explicit" else "o"
+            ax.loglog(r["times"], r["e_gas"], style, ms=3, label=f"{name}, {integrator}")
+            if integrator == "explicit":
+                ax.loglog(r["times"], r["e_ref"], "k:", lw=1)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("e_gas [erg cm$^{-3}$]")
+    ax.set_title("Gas-radiation exchange (dotted: ODE)")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out / "radiation_exchange.png", dpi=110)
+    plt.close(fig)
+    return rows
+
+
+def _rows_sine(out, thresholds):
+    from ashfall.setups import radiation_diffusion
+
+    plt = _plt()
+    rows = []
+    sim = simulation("radiation_diffusion", nx=32)
+    err = sine_decay_errors(sim).max()
+    tol = thresholds["decay_explicit"]
+    rows.append(
+        (
+            "Sine diffusion explicit, 1D nx = 32, max over steps |xi - exact|/xi0",
+            err,
+            f"≤ {tol:g}",
+            bool(err <= tol),
+            f"{sim.step_count} steps to k²Dt = 2.98",
+            "radiation_sine.png",
+        )
+    )
+    explicit_profile = (sim.state.x[:, 0].copy(), sim.state["radiation_energy"].copy())
+    p = sim.config.sections["setup"]
+    sim = simulation("radiation_diffusion", nx=64, integrator="implicit")
+    rad = radiation_module(sim)
+    factor = thresholds["implicit_dt_factor"]
+    dt = factor * rad._explicit_timestep(sim.state)
+    err = sine_decay_errors(sim, dt).max()
+    tol = thresholds["decay_implicit"]
+    rows.append(
+        (
+            f"Sine diffusion implicit, nx = 64, dt = {factor:g} dt_rad, max |xi - exact|/xi0",
+            err,
+            f"≤ {tol:g}",
+            bool(err <= tol),
+            f"{sim.step_count} steps, {rad.last_solve.iterations} iterations in the last",
+            "radiation_sine.png",
+        )
+    )
+    implicit_profile = (sim.state.x[:, 0].copy(), sim.state["radiation_energy"].copy())
+    # convergence at k^2 D t = 1
+    resolutions = (32, 64, 128)
+    l2 = [sine_l2(simulation("radiation_diffusion", nx=nx), decay=1.0) for nx in resolutions]
+    ratios = [l2[i] / l2[i + 1] for i in range(len(l2) - 1)]
+    tol = thresholds["convergence_ratio"]
+    rows.append(
+        (
+            "Sine diffusion L2 at k²Dt = 1, ratio per halving of the spacing (32→64→128)",
+            min(ratios),
+            f"≥ {tol:g}",
+            bool(min(ratios) >= tol),
+            "L2 " + ", ".join(f"{e:.2e}" for e in l2),
+            "radiation_sine.png",
+        )
+    )
+    # super time-stepping against the explicit error (validation.md §2.9 b)
+    l2_explicit = sine_l2(simulation("radiation_diffusion", nx=32))
+    tol = thresholds["sts_ratio"]
+    for n, step in ((10, None), (5, None), (2, None), (0, 1.5), (0, 3.0)):
+        l2, sim = sts_sine_l2(0.01, n, step)
+        ratio = l2 / l2_explicit
+        config = f"N = {n}" if step is None else f"N per step, step {step:g} dt_exp"
+        rows.append(
+            (
+                f"Sine diffusion STS {config}, nu = 0.01: L2 / explicit L2 at k²Dt = 2.98",
+                ratio,
+                f"≤ {tol:g}",
+                bool(ratio <= tol),
+                f"{sim.step_count} steps; first order in the cycle length (docs/radiation.md)",
+                "radiation_sine.png",
+            )
+        )
+    fig, ax = plt.subplots(figsize=(5, 3.6))
+    xs = np.linspace(-0.5, 0.5, 400)
+    ref = radiation_diffusion.exact(p, p.tmax, xs)
+    ax.plot(xs, ref["radiation_energy"] / ref["xi0"], "k-", lw=1, label="exact")
+    ax.plot(explicit_profile[0], explicit_profile[1] / ref["xi0"], "o", ms=3, label="explicit 32")
+    ax.plot(implicit_profile[0], implicit_profile[1] / ref["xi0"], "x", ms=3, label="implicit 64")
+    ax.set_xlabel("x [au]")
+    ax.set_ylabel(r"$\xi/\xi_0$")
+    ax.set_title("Sine diffusion at k²Dt = 2.98")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out / "radiation_sine.png", dpi=110)
+    plt.close(fig)
+    return rows
+
+
+def _rows_pulse(out, thresholds):
+    from ashfall.setups import radiation_pulse
+
+    plt = _plt()
+    rows = []
+    resolutions = (32, 64, 128)
+    results = [pulse_l1(nx) for nx in resolutions]
+    l1 = [r[0] for r in results]
+    tol = thresholds["pulse_l1"]
+    for nx, e in zip(resolutions, l1, strict=True):
+        rows.append(
+            (
+                f"Gaussian pulse L1(xi/xi0) at 2 t0, nx = {nx}",
+                e,
+                f"≤ {tol:g} (asked at nx = 32)",
+                bool(e <= tol),
+                "w = 1.2 h at nx = 32: truncation (h/w)²" if nx == 32 else "",
+                "radiation_pulse.png",
+            )
+        )
+    ratios = [l1[i] / l1[i + 1] for i in range(len(l1) - 1)]
+    rows.append(
+        (
+            "Gaussian pulse L1 ratio per halving (32→64→128)",
+            min(ratios),
+            f"≥ {thresholds['convergence_ratio']:g} (second order)",
+            bool(min(ratios) >= thresholds["convergence_ratio"]),
+            ", ".join(f"{r:.2f}" for r in ratios),
+            "radiation_pulse.png",
+        )
+    )
+    sim = simulation(
+        "radiation_pulse",
+        integrator="sts",
+        limiter="off",
+        amplitude=1e8,
+        **{"radiation.sts_substeps": 20, "radiation.sts_nu": 1e-4},
+    )
+    sim.run(None)
+    xi_min = float(sim.state["radiation_energy"].min())
+    rows.append(
+        (
+            "Gaussian pulse STS (N = 20, nu = 1e-4), min xi / xi_background",
+            xi_min / radiation_pulse.xi_background(sim.config.sections["setup"]),
+            "> 0 (no negative E)",
+            bool(xi_min > 0.0),
+            "",
+            "radiation_pulse.png",
+        )
+    )
+    fig, ax = plt.subplots(figsize=(5, 3.6))
+    for nx, (_, sim) in zip(resolutions, results, strict=True):
+        p = sim.config.sections["setup"]
+        xb = radiation_pulse.xi_background(p)
+        ax.plot(
+            sim.state.x[:, 0],
+            (sim.state["radiation_energy"] / xb - 1) / p.amplitude,
+            ".",
+            ms=3,
+            label=f"nx = {nx}",
+        )
+    xs = np.linspace(-0.5, 0.5, 800)
+    ref = radiation_pulse.exact(p, sim.time, xs)
+    ax.plot(xs, (ref["radiation_energy"] / xb - 1) / p.amplitude, "k-", lw=1, label="exact")
+    ax.set_xlim(-0.3, 0.3)
+    ax.set_xlabel("x [cm]")
+    ax.set_ylabel(r"$(\xi - \xi_{bg})/\xi_0$")
+    ax.set_title("Gaussian pulse at t = 2 t0")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out / "radiation_pulse.png", dpi=110)
+    plt.close(fig)
+    return rows
+
+
+def _rows_front(out, thresholds):
+    plt = _plt()
+    rows = []
+    fig, ax = plt.subplots(figsize=(5, 3.6))
+    for reduced_c in (1.0, 0.5):
+        f = thin_front(reduced_c, nx=100)
+        tol = max(thresholds["front_h"] * f["h"], thresholds["front_ct"] * f["ct"])
+        err = abs(f["x_front"] - f["ct"])
+        rows.append(
+            (
+                f"Optically thin front (c_hat/c = {reduced_c:g}), nx = 100, |x_f - c_hat t| [cm]",
+                err,
+                f"≤ max(2h, 0.05 ct) = {tol:.3g}; |F| ≤ cE",
+                bool(err <= tol and f["flux_ratio"] <= 1 + 1e-12),
+                f"x_f = {f['x_front']:.4f}, c t = {f['ct']:.4f}, max |F|/cE = "
+                f"{f['flux_ratio']:.4f}",
+                "radiation_front.png",
+            )
+        )
+        rows.append(
+            (
+                f"Optically thin front (c_hat/c = {reduced_c:g}): level beyond c t + 3h",
+                f["beyond"],
+                f"≤ {thresholds['front_beyond']:g} of the jump",
+                bool(f["beyond"] <= thresholds["front_beyond"]),
+                "FLD spreads the front over ~0.1 cm and sends a <1% diffusive precursor ahead",
+                "radiation_front.png",
+            )
+        )
+        ax.plot(
+            f["x"],
+            (f["xi"] - f["xi_low"]) / (f["xi_high"] - f["xi_low"]),
+            ".",
+            ms=3,
+            label=f"c_hat/c = {reduced_c:g}",
+        )
+        ax.axvline(f["ct"], ls=":", color="k", lw=0.8)
+    ax.set_xlim(-0.1, 0.45)
+    ax.set_xlabel("x [cm]")
+    ax.set_ylabel("(xi - xi_R) / (xi_L - xi_R)")
+    ax.set_title("Thin front; dotted: c_hat t")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out / "radiation_front.png", dpi=110)
+    plt.close(fig)
+    return rows
+
+
+def _rows_shock(
+    out, thresholds, nx=100, opacities=(40.0, 4.0, 0.4, 0.04, 4e-3, 4e-4), max_iterations=3000
+):
+    plt = _plt()
+    rows = []
+    tol = thresholds["shock_state"]
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
+    results = {}
+    for kappa in opacities:
+        # the optically thin shocks need far more sweeps than the default budget
+        results[kappa] = shock_plateau(
+            kappa, nx=nx, tmax=1.0, **{"radiation.max_iterations": max_iterations}
+        )
+    for kappa, r in results.items():
+        ad, iso = r["states"]["adiabatic"], r["states"]["isothermal"]
+        limit = None
+        if kappa == max(opacities):
+            limit = ("adiabatic", ad)
+        elif kappa == min(opacities):
+            limit = ("isothermal", iso)
+        its = r["iterations"]
+        notes = (
+            f"rho2/rho1 = {r['compression']:.3f}, T2 = {r['temperature']:.0f} K, x_s = "
+            f"{r['x_shock']:.3f}; {len(its)} steps, {np.mean(its):.0f} iterations per step "
+            f"(max {max(its)}), {r['warnings']} unconverged steps, {r['wall']:.0f} s"
+        )
+        if limit is None:
+            between = (
+                iso.temperature <= r["temperature"] <= ad.temperature
+                and ad.compression <= r["compression"] <= iso.compression
+            )
+            rows.append(
+                (
+                    f"Radiative shock kappa = {kappa:g}: between the limits",
+                    r["temperature"],
+                    "T_iso ≤ T2 ≤ T_ad and rho between",
+                    bool(between),
+                    notes,
+                    "radiation_shock.png",
+                )
+            )
+        else:
+            name, state = limit
+            err = max(
+                abs(r["compression"] / state.compression - 1),
+                abs(r["temperature"] / state.temperature - 1),
+            )
+            rows.append(
+                (
+                    f"Radiative shock kappa = {kappa:g}, nx = {nx}: plateau vs {name}",
+                    err,
+                    f"≤ {tol:g} (rho and T)",
+                    bool(err <= tol),
+                    notes,
+                    "radiation_shock.png",
+                )
+            )
+        axes[0].plot(r["x"], r["compression_profile"], "-", lw=1, label=f"κ = {kappa:g}")
+        axes[1].plot(r["x"], r["temperature_profile"], "-", lw=1, label=f"κ = {kappa:g}")
+    ref = next(iter(results.values()))["exact"]
+    for key, ax, scale in (("density", axes[0], 1e-10), ("temperature", axes[1], 1.0)):
+        for name, ls in (("adiabatic", "k--"), ("isothermal", "k:")):
+            prof = ref[f"{key}_{name}"] / scale
+            ax.plot(ref["x"], prof, ls, lw=0.8, label=name)
+        ax.set_xlim(0.0, 0.45)
+        ax.set_xlabel("x [1e15 cm]")
+    axes[0].set_ylabel(r"$\rho/\rho_1$")
+    axes[1].set_ylabel("T [K]")
+    axes[0].legend(fontsize=7)
+    fig.suptitle("Radiative shock at t = 1e9 s: adiabatic → isothermal as κ falls")
+    fig.tight_layout()
+    fig.savefig(out / "radiation_shock.png", dpi=110)
+    plt.close(fig)
+    return rows
+
+
+def validation_rows(out_dir) -> list[tuple]:
+    """Run the radiation validation problems at production resolution.
+
+    Returns
+    -------
+    list of tuple
+        ``(problem, measured, threshold string, passed, notes, png name)`` per check; the PNGs
+        are written into ``out_dir``.
+    """
+    thresholds = THRESHOLDS
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    rows = []
+    for part in (_rows_exchange, _rows_sine, _rows_pulse, _rows_front, _rows_shock):
+        rows += part(out, thresholds)
+    return rows
+
+
+#: The thresholds of tests/physics/test_radiation.py (validation.md §2), for the report.
+THRESHOLDS = {
+    "exchange_explicit": 1e-6,
+    "exchange_implicit": 1e-4,
+    "decay_explicit": 3.5e-4,
+    "decay_implicit": 5e-3,
+    "implicit_dt_factor": 100.0,
+    "convergence_ratio": 3.5,
+    "sts_ratio": 2.0,
+    "pulse_l1": 1e-3,
+    "front_h": 2.0,
+    "front_ct": 0.05,
+    "front_beyond": 0.01,
+    "shock_state": 0.02,
+}

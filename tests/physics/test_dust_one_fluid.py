@@ -1,0 +1,265 @@
+"""One-fluid dust (Laibe & Price 2014) and the terminal velocity approximation (Price & Laibe
+2015): dustywave, TVA dispersion, dust diffusion, dustyshock, dustybox.
+
+Thresholds are those of validation.md sec. 4.4, 5.1-5.3; each test prints the measured number
+beside its threshold. CI sizes here (1D, 2D); Phantom's 3D 32^3 diffusion test and the other
+production resolutions run in ``make validate``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ashfall.analytic.dust import mixture_stopping_time, tva_dispersion_roots
+from ashfall.config import resolve_config
+from ashfall.physics.dust import validation as dv
+from ashfall.physics.dust.one_fluid import OneFluidDust
+from ashfall.setups import dustybox, dustydiffuse
+from ashfall.simulation import Simulation
+
+TOL_WAVE_L2 = 0.02  # validation.md 4.4 / 5.1: one-fluid, all K
+TOL_TVA = 0.02  # validation.md 5.1: Gamma and omega of a TVA run for K >= 100
+TOL_DIFFUSION_RMS = 2.6e-3  # validation.md 5.2 (Phantom's test_dustydiffuse)
+TOL_DUST_MASS = 1e-10  # validation.md 5.2: sum m eps, relative
+TOL_SHOCK_L1 = 2e-2  # validation.md 4.5 / 5.3
+TOL_SHOCK_VELOCITY = 0.01
+TOL_SHOCK_POSITION_H = 2.0
+TOL_BOX = 1e-4  # validation.md 5.3: dv/dv_exact - 1
+DIFFUSION_DT = 0.05  # Phantom's fixed step
+
+
+def _one_fluid(sim):
+    return next(m for m in sim.modules if isinstance(m, OneFluidDust))
+
+
+# --- dustywave -------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("K", [0.01, 1.0, 100.0, 1000.0])
+def test_dustywave_one_fluid(K):
+    sim = Simulation(
+        resolve_config("dustywave", progress=False, method="onefluid", drag_coefficient=K, nx=64)
+    )
+    sim.run(None)
+    err_gas, err_dust = dv.dustywave_errors(sim, sim.config.sections["setup"])
+    print(
+        f"dustywave one-fluid K={K:g} 64/wavelength t=2: L2/A gas {err_gas:.4f}, dust "
+        f"{err_dust:.4f} (threshold {TOL_WAVE_L2}); {sim.step_count} steps"
+    )
+    assert max(err_gas, err_dust) <= TOL_WAVE_L2
+
+
+MAX_STEP_RATIO = 3.0  # the strong-drag runs: <= 3x the steps of the run without drag
+TOL_STIFF_L1 = 1e-3  # validation.md 4.2: L1(v_g) after 10 t_s with dt = 10 t_s
+NOISE = 1e-9  # |dv| below which the sign of a relaxed dv is round-off
+
+
+@pytest.mark.parametrize("method", ["onefluid", "tva"])
+def test_dustywave_strong_drag_steps(method):
+    """K = 1000 takes no more steps than the same one-fluid wave without drag (K = 0) times
+    3: the ETD2 relaxation of dv (eq. O10) and the TVA have no stopping-time limit."""
+    steps = {}
+    for label, m, K in (("drag", method, 1000.0), ("no drag", "onefluid", 0.0)):
+        sim = Simulation(
+            resolve_config("dustywave", progress=False, method=m, drag_coefficient=K, nx=64)
+        )
+        sim.run(None)
+        steps[label] = sim.step_count
+    ratio = steps["drag"] / steps["no drag"]
+    print(
+        f"dustywave {method} K=1000: {steps['drag']} steps, without drag {steps['no drag']} "
+        f"(ratio {ratio:.2f}, threshold {MAX_STEP_RATIO})"
+    )
+    assert ratio <= MAX_STEP_RATIO
+
+
+def test_dustywave_one_fluid_3d():
+    """The 3D check (a face-centred cubic slab of 4000 particles, 64 per wavelength, K = 1):
+    the same 2% bar. The quintic kernel at h_fact 1.0: the cubic kernel at h_fact 1.0, the 1D
+    default, has a 3D lattice phase error of L2/A = 22% at 32 per wavelength. K = 1000 (1.95%)
+    and the two-fluid 3D wave (K = 1: 1.45%, 8000 particles, 3.7 min) are measured in
+    docs/dust.md, too slow for CI."""
+    for K in (1.0,):
+        sim = Simulation(
+            resolve_config(
+                "dustywave",
+                progress=False,
+                ndim=3,
+                method="onefluid",
+                drag_coefficient=K,
+                nx=64,
+                kernel="quintic",
+                hfact=1.0,
+            )
+        )
+        sim.run(None)
+        err_gas, err_dust = dv.dustywave_errors(sim, sim.config.sections["setup"])
+        print(
+            f"dustywave one-fluid 3D K={K:g} 64/wavelength t=2 ({sim.state.n} particles, "
+            f"quintic): L2/A gas {err_gas:.4f}, dust {err_dust:.4f} (threshold {TOL_WAVE_L2})"
+        )
+        assert max(err_gas, err_dust) <= TOL_WAVE_L2
+
+
+def test_dustybox_one_fluid_stiff():
+    """dt = 10 t_s (K = 1000, 1D): stable, dv decays with no sign flip and L1(v_g) <= 1e-3
+    after 10 t_s (validation.md 4.2 for the one-fluid dv update, eq. O10)."""
+    sim = Simulation(
+        resolve_config(
+            "dustybox", progress=False, ndim=1, nx=24, method="onefluid", drag_coefficient=1000.0
+        )
+    )
+    p = sim.config.sections["setup"]
+    dt = 10.0 * dustybox.exact(p, 0.0)["stopping_time"]
+    for step in range(20):
+        sim.step(dt)
+        s = sim.state
+        eps = s["dust_fraction"]
+        delta_v = s["dust_velocity_difference"][:, 0]
+        v_gas = s.v[:, 0] - eps * delta_v
+        ref = dustybox.exact(p, sim.time)
+        l1_gas = float(np.mean(np.abs(v_gas - ref["v_gas"])))
+        assert np.all(np.isfinite(delta_v))
+        if step == 0:
+            print(
+                f"one-fluid dt = 10 t_s: L1(v_g) after 10 t_s = {l1_gas:.3e} (threshold "
+                f"{TOL_STIFF_L1:g})"
+            )
+        if ref["delta_v"] > NOISE:
+            assert np.all(delta_v > 0.0), f"dv changed sign at step {step}"
+        else:
+            assert np.abs(delta_v).max() <= NOISE, f"step {step}: dv = {delta_v.max()}"
+        assert l1_gas <= TOL_STIFF_L1
+
+
+@pytest.mark.parametrize("K", [100.0, 1000.0])
+def test_dustywave_tva_dispersion(K):
+    """A TVA run reproduces the damping rate and frequency of eq. R11 within 2%."""
+    sim, times, amplitudes = dv.run_dustywave_mode(
+        {"method": "tva", "drag_coefficient": K, "nx": 64, "tmax": 2.0}
+    )
+    p = sim.config.sections["setup"]
+    rho_dust = p.rho_gas * p.dust_to_gas
+    rho = p.rho_gas + rho_dust
+    t_s = float(mixture_stopping_time(p.rho_gas, rho_dust, K))
+    roots = tva_dispersion_roots(rho, rho_dust / rho, p.cs, t_s, 2.0 * np.pi)
+    damping, frequency = -roots[1].real, abs(roots[1].imag)
+    fit = dv.fit_damped_mode(times, amplitudes, damping, frequency)
+    err_damping = abs(fit.damping / damping - 1.0)
+    err_frequency = abs(fit.frequency / frequency - 1.0)
+    print(
+        f"dustywave TVA K={K:g}: Gamma {fit.damping:.5e} vs {damping:.5e} (error "
+        f"{err_damping:.4f}), omega {fit.frequency:.5f} vs {frequency:.5f} (error "
+        f"{err_frequency:.5f}); threshold {TOL_TVA}; fit residual {fit.residual:.1e}"
+    )
+    assert err_damping <= TOL_TVA
+    assert err_frequency <= TOL_TVA
+
+
+# --- dust diffusion ------------------------------------------------------------------------------
+
+
+def test_dust_diffusion_barenblatt():
+    """PL15's diffusion test with Phantom's protocol (dt = 0.05, RMS over eps_exact > 0 after
+    every step), in 1D at 32 per unit length (h/r_c = 0.15 as Phantom's 3D 32^3, which runs
+    in make validate) up to t = 7, before the exact support (0.49 at t = 7) reaches the
+    periodic edge."""
+    sim = Simulation(resolve_config("dustydiffuse", progress=False, ndim=1, nx=32))
+    p = sim.config.sections["setup"]
+    module = _one_fluid(sim)
+    dust_mass0 = float(np.sum(sim.state.m * sim.state["dust_fraction"]))
+    worst_rms = 0.0
+    worst_mass = 0.0
+    lowest = np.inf
+    clipped = 0
+    for _ in range(140):
+        sim.step(DIFFUSION_DT)
+        s = sim.state
+        exact = dustydiffuse.exact(p, sim.time, np.abs(s.x[:, 0]))["dust_fraction"]
+        inside = exact > 0.0
+        eps = s["dust_fraction"]
+        worst_rms = max(worst_rms, float(np.sqrt(np.mean((eps[inside] - exact[inside]) ** 2))))
+        worst_mass = max(worst_mass, abs(float(np.sum(s.m * eps)) / dust_mass0 - 1.0))
+        lowest = min(lowest, float(eps.min()))
+        clipped += module.last_update.clipped
+    assert np.all(np.abs(s.x[:, 0]) <= 0.5) and np.all(s.v == 0.0), "the gas must stay frozen"
+    print(
+        f"dust diffusion 1D nx=32, 140 steps of 0.05: worst RMS {worst_rms:.3e} (threshold "
+        f"{TOL_DIFFUSION_RMS}), min eps {lowest:.2e}, |d(sum m eps)|/sum m eps "
+        f"{worst_mass:.1e} (threshold {TOL_DUST_MASS}), clipped {clipped}"
+    )
+    assert worst_rms <= TOL_DIFFUSION_RMS
+    assert lowest >= 0.0
+    assert worst_mass <= TOL_DUST_MASS
+
+
+# --- dustyshock --------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("method", ["onefluid", "tva"])
+def test_dustyshock_one_fluid(method):
+    # nx = 512 per unit length: 256 particles in the left state (validation.md 4.5)
+    sim = Simulation(resolve_config("dustyshock", progress=False, method=method, nx=512))
+    sim.run(None)
+    e = dv.dustyshock_errors(sim)
+    print(
+        f"dustyshock {method} 256 in the left state, t=0.2: L1(rho_g) {e['rho_gas']:.4f}, L1(v_g) "
+        f"{e['v_gas']:.4f} (threshold {TOL_SHOCK_L1}); |v_d - v_g|/v* away from the shock "
+        f"{e['velocity_mismatch']:.4f} (threshold {TOL_SHOCK_VELOCITY}); shock offset "
+        f"{e['shock_offset_h']:.2f} h (threshold {TOL_SHOCK_POSITION_H})"
+    )
+    assert e["rho_gas"] <= TOL_SHOCK_L1
+    assert e["v_gas"] <= TOL_SHOCK_L1
+    assert e["velocity_mismatch"] <= TOL_SHOCK_VELOCITY
+    assert e["shock_offset_h"] <= TOL_SHOCK_POSITION_H
+
+
+# --- dustybox ------------------------------------------------------------------------------------
+
+
+def test_dustybox_one_fluid():
+    """dv decays as exp(-t/t_s), t_s = eps (1 - eps) rho / K, to 1e-4 relative (2D, 100 steps
+    of 1e-3 as the two-fluid box); the barycentric velocity and eps stay put."""
+    sim = Simulation(resolve_config("dustybox", progress=False, ndim=2, method="onefluid"))
+    p = sim.config.sections["setup"]
+    worst = 0.0
+    for _ in range(100):
+        sim.step(1e-3)
+        ref = dustybox.exact(p, sim.time)
+        delta_v = sim.state["dust_velocity_difference"][:, 0]
+        worst = max(worst, float(np.abs(delta_v / ref["delta_v"] - 1.0).max()))
+    drift = float(np.abs(sim.state.v[:, 0] - 0.5).max())
+    print(
+        f"dustybox one-fluid: max |dv/dv_exact - 1| = {worst:.2e} (threshold {TOL_BOX}); "
+        f"barycentric velocity drift {drift:.1e}"
+    )
+    assert worst <= TOL_BOX
+    assert drift <= TOL_BOX
+
+
+def test_dust_mass_conserved_in_a_wave():
+    """The conservative corrector keeps sum m eps to round-off in a run with dust fluxes."""
+    sim = Simulation(
+        resolve_config(
+            "dustywave",
+            progress=False,
+            method="onefluid",
+            drag_coefficient=1.0,
+            nx=32,
+            amplitude=0.05,
+            tmax=0.5,
+        )
+    )
+    s = sim.state
+    mass0 = float(np.sum(s.m * s["dust_fraction"]))
+    eps0 = s["dust_fraction"].copy()
+    sim.run(None)
+    change = abs(float(np.sum(s.m * s["dust_fraction"])) / mass0 - 1.0)
+    moved = float(np.abs(s["dust_fraction"] - eps0.mean()).max())
+    print(
+        f"one-fluid wave A=0.05: |d(sum m eps)|/sum m eps = {change:.1e} (threshold "
+        f"{TOL_DUST_MASS}); eps moved by up to {moved:.1e}"
+    )
+    assert moved > 1e-4, "the test needs dust fluxes"
+    assert change <= TOL_DUST_MASS
