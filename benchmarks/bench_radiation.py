@@ -12,8 +12,9 @@ do. Timed, per step (median over steps, after a warm-up step that also compiles)
 - ``implicit``: the implicit integrator at the hydro time step, with its iteration counts;
   once more with the exchange off (diffusion alone converges far more slowly).
 
-Memory per particle: the radiation fields' arrays, the implicit solver's per-pair cache (20
-bytes per pair that enters the sums, plus its CSR offsets), and tracemalloc's peak of one
+Memory per particle: the radiation fields' arrays, the implicit solver's per-pair cache (36
+bytes per neighbour-list slot, the pairs that enter the sums packed at the front of each row,
+plus the row ends), and tracemalloc's peak of one
 step (numpy allocations, the cache included; compiled code allocates nothing in its loops).
 The three boxes are stepped in turn, one step of each per round, so that the ratios hold on
 a loaded machine.
@@ -154,9 +155,11 @@ def bench(nx: int, nsteps: int) -> dict:
         np.zeros((n, 3)),
         np.zeros((n, 9)),
     )
-    out["implicit_pair_cache_bytes_per_particle"] = sum(arr.nbytes for arr in cache[:4]) / n
+    # (the neighbour list's offsets are shared, not counted; the slots of a row beyond its
+    # pairs are allocated but never touched)
+    out["implicit_pair_cache_bytes_per_particle"] = sum(arr.nbytes for arr in cache[1:]) / n
     out["neighbour_list_entries_per_particle"] = implicit.nbrs.indices.size / n
-    out["implicit_cached_pairs_per_particle"] = cache[1].size / n
+    out["implicit_cached_pairs_per_particle"] = rad_implicit._cache_pairs(cache) / n
     for name, sim, dt in (("explicit", explicit, None), ("implicit", implicit, dt_hydro)):
         tracemalloc.start()
         sim.step(sim.dt if dt is None else dt)

@@ -175,7 +175,9 @@ class Simulation:
         kick(state.v, derivs.a, 0.5 * dt, active)
         for values, rate in evolved:
             kick(values, rate, 0.5 * dt, active)
-        drift(state.x, state.v, dt, active)
+        # boundary particles are not kicked but move with their fixed velocity (Phantom's
+        # boundary particles: walls at rest, pistons, inflow reservoirs)
+        drift(state.x, state.v, dt, np.ones(state.n, dtype=np.bool_))
         self.box.wrap(state.x)
         # the derivatives at t + dt see velocities and energies predicted to t + dt
         half = [(values, values.copy()) for values, _ in evolved]
@@ -197,6 +199,9 @@ class Simulation:
         for module in self._implicit:
             split_dt = 0.5 * dt if module in self._strang else dt
             module.implicit_update(state, self.nbrs, self.box, split_dt)
+        after_step = self.setup.after_step
+        if after_step is not None and after_step(self.config.sections["setup"], state) > 0:
+            self.compute_derivatives()
 
     def reorder(self) -> None:
         """Store the particles in tree order, so that neighbours sit close in memory (a run

@@ -37,11 +37,8 @@ def _one_fluid(sim):
 
 
 @pytest.mark.parametrize("K", [0.01, 1.0, 100.0, 1000.0])
-def test_dustywave_one_fluid(K):
-    sim = Simulation(
-        resolve_config("dustywave", progress=False, method="onefluid", drag_coefficient=K, nx=64)
-    )
-    sim.run(None)
+def test_dustywave_one_fluid(K, run_setup):
+    sim = run_setup("dustywave", method="onefluid", drag_coefficient=K, nx=64)
     err_gas, err_dust = dv.dustywave_errors(sim, sim.config.sections["setup"])
     print(
         f"dustywave one-fluid K={K:g} 64/wavelength t=2: L2/A gas {err_gas:.4f}, dust "
@@ -56,16 +53,12 @@ NOISE = 1e-9  # |dv| below which the sign of a relaxed dv is round-off
 
 
 @pytest.mark.parametrize("method", ["onefluid", "tva"])
-def test_dustywave_strong_drag_steps(method):
+def test_dustywave_strong_drag_steps(method, run_setup):
     """K = 1000 takes no more steps than the same one-fluid wave without drag (K = 0) times
     3: the ETD2 relaxation of dv (eq. O10) and the TVA have no stopping-time limit."""
     steps = {}
     for label, m, K in (("drag", method, 1000.0), ("no drag", "onefluid", 0.0)):
-        sim = Simulation(
-            resolve_config("dustywave", progress=False, method=m, drag_coefficient=K, nx=64)
-        )
-        sim.run(None)
-        steps[label] = sim.step_count
+        steps[label] = run_setup("dustywave", method=m, drag_coefficient=K, nx=64).step_count
     ratio = steps["drag"] / steps["no drag"]
     print(
         f"dustywave {method} K=1000: {steps['drag']} steps, without drag {steps['no drag']} "
@@ -74,26 +67,22 @@ def test_dustywave_strong_drag_steps(method):
     assert ratio <= MAX_STEP_RATIO
 
 
-def test_dustywave_one_fluid_3d():
+def test_dustywave_one_fluid_3d(run_setup):
     """The 3D check (a face-centred cubic slab of 4000 particles, 64 per wavelength, K = 1):
     the same 2% bar. The quintic kernel at h_fact 1.0: the cubic kernel at h_fact 1.0, the 1D
     default, has a 3D lattice phase error of L2/A = 22% at 32 per wavelength. K = 1000 (1.95%)
     and the two-fluid 3D wave (K = 1: 1.45%, 8000 particles, 3.7 min) are measured in
     docs/dust.md, too slow for CI."""
     for K in (1.0,):
-        sim = Simulation(
-            resolve_config(
-                "dustywave",
-                progress=False,
-                ndim=3,
-                method="onefluid",
-                drag_coefficient=K,
-                nx=64,
-                kernel="quintic",
-                hfact=1.0,
-            )
+        sim = run_setup(
+            "dustywave",
+            ndim=3,
+            method="onefluid",
+            drag_coefficient=K,
+            nx=64,
+            kernel="quintic",
+            hfact=1.0,
         )
-        sim.run(None)
         err_gas, err_dust = dv.dustywave_errors(sim, sim.config.sections["setup"])
         print(
             f"dustywave one-fluid 3D K={K:g} 64/wavelength t=2 ({sim.state.n} particles, "
@@ -198,10 +187,9 @@ def test_dust_diffusion_barenblatt():
 
 
 @pytest.mark.parametrize("method", ["onefluid", "tva"])
-def test_dustyshock_one_fluid(method):
+def test_dustyshock_one_fluid(method, run_setup):
     # nx = 512 per unit length: 256 particles in the left state (validation.md 4.5)
-    sim = Simulation(resolve_config("dustyshock", progress=False, method=method, nx=512))
-    sim.run(None)
+    sim = run_setup("dustyshock", method=method, nx=512)
     e = dv.dustyshock_errors(sim)
     print(
         f"dustyshock {method} 256 in the left state, t=0.2: L1(rho_g) {e['rho_gas']:.4f}, L1(v_g) "

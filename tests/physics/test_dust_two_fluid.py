@@ -264,18 +264,10 @@ def test_implicit_drag_conserves_momentum_and_energy(rng):
 
 
 @pytest.fixture(scope="module")
-def wave_runs():
+def wave_runs(run_setup):
     """The two-fluid dustywave runs shared by the tests below (1D, implicit drag, t = 2)."""
-    runs = {}
-    for K in (0.01, 1.0, 100.0):
-        sim = Simulation(resolve_config("dustywave", progress=False, drag_coefficient=K, nx=64))
-        sim.run(None)
-        runs[(K, 64)] = sim
-    for nx in (32, 128):
-        sim = Simulation(resolve_config("dustywave", progress=False, drag_coefficient=1.0, nx=nx))
-        sim.run(None)
-        runs[(1.0, nx)] = sim
-    return runs
+    cases = [(K, 64) for K in (0.01, 1.0, 100.0)] + [(1.0, nx) for nx in (32, 128)]
+    return {(K, nx): run_setup("dustywave", drag_coefficient=K, nx=nx) for K, nx in cases}
 
 
 def _wave_errors(sim):
@@ -349,9 +341,8 @@ SHOCK_NX = 512
 
 
 @pytest.fixture(scope="module")
-def shock_errors():
-    sim = Simulation(resolve_config("dustyshock", progress=False, nx=SHOCK_NX))
-    sim.run(None)
+def shock_errors(run_setup):
+    sim = run_setup("dustyshock", nx=SHOCK_NX)
     e = dv.dustyshock_errors(sim)
     print(
         f"dustyshock two-fluid 256 in the left state, t=0.2: L1(rho_g) {e['rho_gas']:.4f}, L1(v_g) "

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from ashfall.kernels import Kernel
-from ashfall.physics.radiation import ImplicitRadiationWarning
+from ashfall.physics.radiation import ImplicitRadiationWarning, _kernels
 from ashfall.physics.radiation.validation import (
     THRESHOLDS,
     exchange_run,
@@ -444,6 +444,33 @@ def test_implicit_step_conserves_energy(rng, caplog):
     assert np.all(np.isfinite(s.u)) and np.all(s["radiation_energy"] > 0.0)
 
 
+def test_direct_solver_matches_jacobi():
+    """``solver = direct`` (sparse LU of the linearised equations of all particles, docs eq.
+    24) solves the same backward-Euler equations as the Jacobi sweeps: the same step to the
+    solver tolerance, energy conserved to round-off, in a few iterations."""
+    results = {}
+    for solver in ("jacobi", "direct"):
+        sim = _perturbed_box(np.random.default_rng(1), **{"radiation.solver": solver})
+        rad = _radiation(sim)
+        s = sim.state
+        e0 = _total_energy(s)
+        rad.implicit_update(s, sim.nbrs, sim.box, 50.0 * rad._explicit_timestep(s))
+        energy = abs(_total_energy(s) - e0) / e0
+        results[solver] = (s["radiation_energy"].copy(), rad.last_solve, energy)
+    xi_j, report_j, _ = results["jacobi"]
+    xi_d, report_d, energy_d = results["direct"]
+    diff = np.max(np.abs(xi_d / xi_j - 1.0))
+    print(
+        f"direct vs jacobi: xi differ by {diff:.1e}; iterations {report_d.iterations} vs "
+        f"{report_j.iterations}; energy error {energy_d:.1e}"
+    )
+    assert report_d.converged and report_j.converged
+    # both meet the residual tol; dt = 50 dt_rad amplifies it at most ~50-fold
+    assert diff <= 50.0 * rad.params.tol
+    assert energy_d <= IMPLICIT_ENERGY_TOL
+    assert report_d.iterations < report_j.iterations
+
+
 def test_implicit_warns_and_continues(rng):
     sim = _perturbed_box(rng, **{"radiation.max_iterations": 3})
     rad = _radiation(sim)
@@ -471,3 +498,67 @@ def test_implicit_iterates_only_unconverged_particles():
 def test_gamma_must_match_hydro():
     with pytest.raises(ValueError, match="radiation.gamma"):
         _sim("radiation_diffusion", **{"radiation.gamma": 1.4})
+
+
+# --- cached pair factors: the same numbers as the neighbour-list kernels --------------------
+def test_explicit_pass_matches_the_two_pass_kernels(rng):
+    """The explicit integrator's one pass (gradients and the pair geometry together, then the
+    rate from the cached geometry) gives bit for bit the gradients and d xi/dt of the
+    neighbour-list kernels (gradient pass, then a rate pass evaluating the kernel again)."""
+    sim = _sim("radiation_diffusion", nx=48, exchange="on")
+    rad = _radiation(sim)
+    s = sim.state
+    s["radiation_energy"][:] *= 1.0 + 0.5 * rng.uniform(-1.0, 1.0, s.n)
+    s.v[:, 0] = rng.normal(0.0, 1e-3, s.n)
+    geo = rad._geometry(s)
+    xi = s["radiation_energy"]
+    active = rad._active(s)
+    ref_grad, ref_dvdx, ref_d, ref_work = rad._evaluate(s, sim.nbrs, sim.box, geo, xi, True)
+    ref_rate = np.zeros(s.n)
+    rad._rate(s, sim.nbrs, sim.box, geo, xi, ref_d, ref_work, active, ref_rate)
+    grad_e, dvdx, d, work, (start, end, b, geometry) = rad._explicit_pass(
+        s, sim.nbrs, sim.box, geo, xi, True
+    )
+    rate = np.zeros(s.n)
+    _kernels.cached_rate_kernel(s.rho, xi, d, work, start, end, b, geometry, active, rate)
+    assert np.any(work != 0.0)
+    for got, ref in ((grad_e, ref_grad), (dvdx, ref_dvdx), (d, ref_d), (work, ref_work)):
+        assert np.array_equal(got, ref)
+    assert np.array_equal(rate, ref_rate)
+
+
+def test_pair_cache_matches_the_neighbour_kernels(rng):
+    """The implicit solver's pair cache, built in one pass into the neighbour list's slots:
+    its sweeps give bit for bit the gradients of the pass that built it, and the diffusion
+    sums of the neighbour-list kernel; the row sum of eq. 17 comes with the sums; the
+    module's kept arrays are reused for a shorter list."""
+    sim = _perturbed_box(rng)
+    rad = _radiation(sim)
+    s = sim.state
+    s.v[:, 0] = rng.normal(0.0, 1e-3, s.n)
+    n, geo, xi = s.n, rad._geometry(s), s["radiation_energy"]
+    ones = np.ones(n, dtype=np.uint8)
+    active = rad._active(s)
+    grad_e, dvdx = np.zeros((n, 3)), np.zeros((n, 9))
+    cache = rad._pair_cache(s, sim.nbrs, sim.box, geo, xi, True, grad_e, dvdx, reuse=True)
+    start, end, _, grad_vec, _ = cache
+    assert np.all(end - start[:-1] <= np.diff(start)) and rad._cache_pairs(cache) > 0
+    again = np.zeros((n, 3))
+    rad._cached_gradients(s, cache, xi, ones, again)
+    assert np.array_equal(again, grad_e)
+    dvdx_again = np.zeros((n, 9))
+    _kernels.cached_velocity_gradient_kernel(s.v, start, end, cache[2], grad_vec, dvdx_again)
+    assert np.array_equal(dvdx_again, dvdx) and np.any(dvdx != 0.0)
+    d, work = np.empty(n), np.zeros(n)
+    rad._limiter(s, xi, grad_e, dvdx, ones, d, work)
+    ref_e, ref_w, ref_one, ref_w1 = (np.zeros(n) for _ in range(4))
+    rad._sums(s, sim.nbrs, sim.box, geo, xi, d, active, ref_e, ref_w)
+    rad._sums(s, sim.nbrs, sim.box, geo, np.ones(n), d, active, ref_one, ref_w1)
+    sum_e, sum_w, row_sum = np.zeros(n), np.zeros(n), np.zeros(n)
+    rad._cached_sums(s, cache, xi, d, active, sum_e, sum_w, row_sum)
+    assert np.array_equal(sum_e, ref_e) and np.array_equal(sum_w, ref_w)
+    assert np.array_equal(row_sum, ref_one) and np.array_equal(sum_w, ref_w1)
+    # the kept arrays serve a shorter list as views of its length
+    kept = rad._buffers["grad_vec"]
+    view = rad._buffer("grad_vec", (grad_vec.shape[0] - 7, 3))
+    assert view.shape == (grad_vec.shape[0] - 7, 3) and np.shares_memory(view, kept)

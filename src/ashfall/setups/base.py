@@ -52,6 +52,11 @@ class Setup:
     exact : callable, optional
         ``exact(params, t) -> dict`` of reference profiles (keys depend on the setup), built on
         ``ashfall.analytic``.
+    after_step : callable, optional
+        ``after_step(params, state) -> int``: a boundary condition applied at the end of every
+        step (e.g. inflow: boundary particles that entered the domain become gas). It may
+        change particle types but must depend on the state alone (restarts stay exact); it
+        returns how many particles it changed, and the derivatives are recomputed if any.
     """
 
     name: str
@@ -61,3 +66,4 @@ class Setup:
     build: Callable
     units: UnitSystem
     exact: Callable | None = None
+    after_step: Callable | None = None

@@ -33,9 +33,9 @@ from ashfall.config.spec import param
 from ashfall.registry import register_setup
 from ashfall.setups.base import InitialConditions, Setup
 from ashfall.setups.common import CommonParams
-from ashfall.setups.placing import close_packed_lattice, smoothing_length_guess
-from ashfall.state import Box, ParticleState
-from ashfall.state.particles import PARTICLE_TYPES
+from ashfall.setups.dustcommon import isothermal_inviscid_hydro, two_phase_state
+from ashfall.setups.placing import close_packed_lattice
+from ashfall.state import Box
 from ashfall.units import DIMENSIONLESS
 
 PLACEMENTS = ("line", "lattice")
@@ -112,20 +112,12 @@ def build(p: DustGrainsParams, units) -> InitialConditions:
     else:
         m_dust = p.dust_to_gas * m_gas
         rho_dust = m_dust * n_dust
-    x = np.concatenate([gas, dust])
-    v = np.zeros_like(x)
-    v[:n_gas, 0] = p.v_gas
-    v[n_gas:, 0] = p.v_dust
-    mass = np.concatenate([np.full(n_gas, m_gas), np.full(n_dust, m_dust)])
-    rho = np.concatenate([np.full(n_gas, p.rho_gas), np.full(n_dust, rho_dust)])
     # test grains in gas at rest: the gas is held (boundary particles count as gas for the
     # interpolation); a free lattice without viscosity would amplify its round-off
-    gas_type = PARTICLE_TYPES["boundary" if p.placement == "line" else "gas"]
-    ptype = np.concatenate(
-        [np.full(n_gas, gas_type), np.full(n_dust, PARTICLE_TYPES["dust"])]
-    ).astype(np.int8)
-    h = smoothing_length_guess(mass, rho, p.hfact, p.ndim)
-    state = ParticleState(x, v, mass, h, np.zeros(n_gas + n_dust), ptype)
+    gas_type = "boundary" if p.placement == "line" else "gas"
+    state = two_phase_state(
+        gas, dust, p.v_gas, p.v_dust, m_gas, m_dust, p.rho_gas, rho_dust, p.hfact, p.ndim, gas_type
+    )
     box = Box(p.ndim, lo=lo, hi=hi, periodic=(True, True, True))
     t_s = stopping_time(p)
     drag = {"law": p.law, "back_reaction": p.back_reaction}
@@ -137,14 +129,7 @@ def build(p: DustGrainsParams, units) -> InitialConditions:
     else:
         drag["drag_coefficient"] = p.drag_coefficient
     physics = {
-        "hydro": {
-            "eos": "isothermal",
-            "cs": p.cs,
-            "alpha": 0.0,
-            "alpha_min": 0.0,
-            "alpha_u": 0.0,
-            "switch": "none",
-        },
+        "hydro": isothermal_inviscid_hydro(p.cs),
         "run": {"htol": 1e-10},
         "external_gravity": {
             "omega": p.omega,

@@ -27,9 +27,13 @@ from ashfall.config.spec import param
 from ashfall.registry import register_setup
 from ashfall.setups.base import InitialConditions, Setup
 from ashfall.setups.common import CommonParams
+from ashfall.setups.dustcommon import (
+    dust_scheme_physics,
+    isothermal_inviscid_hydro,
+    two_phase_state,
+)
 from ashfall.setups.placing import close_packed_lattice, smoothing_length_guess
 from ashfall.state import Box, ParticleState
-from ashfall.state.particles import PARTICLE_TYPES
 from ashfall.units import DIMENSIONLESS
 
 METHODS = ("twofluid", "onefluid")
@@ -69,34 +73,14 @@ def build(p: DustyBoxParams, units) -> InitialConditions:
     # an h-rho solve far below the 1e-4 tolerances of the test (Phantom's iterates to 1e-4
     # too, but a uniform lattice has no h error to speak of there)
     run = {"htol": 1e-10}
-    hydro = {
-        "eos": "isothermal",
-        "cs": p.cs,
-        "alpha": 0.0,
-        "alpha_min": 0.0,
-        "alpha_u": 0.0,
-        "switch": "none",
-    }
+    hydro = isothermal_inviscid_hydro(p.cs)
+    drag = {"law": "constant_k", "drag_coefficient": p.drag_coefficient}
+    physics = dust_scheme_physics(p.method, hydro, drag, run)
     if p.method == "twofluid":
-        x = np.concatenate([pos, pos])
-        v = np.zeros_like(x)
-        v[:n, 0] = p.v_gas
-        v[n:, 0] = p.v_dust
-        mass = np.concatenate(
-            [np.full(n, p.rho_gas * volume / n), np.full(n, rho_dust * volume / n)]
+        m_gas, m_dust = p.rho_gas * volume / n, rho_dust * volume / n
+        state = two_phase_state(
+            pos, pos, p.v_gas, p.v_dust, m_gas, m_dust, p.rho_gas, rho_dust, p.hfact, p.ndim
         )
-        rho = np.concatenate([np.full(n, p.rho_gas), np.full(n, rho_dust)])
-        ptype = np.concatenate(
-            [np.full(n, PARTICLE_TYPES["gas"]), np.full(n, PARTICLE_TYPES["dust"])]
-        )
-        h = smoothing_length_guess(mass, rho, p.hfact, p.ndim)
-        state = ParticleState(x, v, mass, h, np.zeros(2 * n), ptype.astype(np.int8))
-        physics = {
-            "hydro": hydro,
-            "run": run,
-            "dust_two_fluid": {"law": "constant_k", "drag_coefficient": p.drag_coefficient},
-            "dust_one_fluid": {"active": False},
-        }
         return InitialConditions(state, box, physics=physics)
     from ashfall.physics.dust.one_fluid import mixture_fields
 
@@ -111,16 +95,6 @@ def build(p: DustyBoxParams, units) -> InitialConditions:
     delta_v = np.zeros((n, 3))
     delta_v[:, 0] = p.v_dust - p.v_gas
     mixture_fields(state, np.full(n, eps), delta_v)
-    physics = {
-        "hydro": hydro,
-        "run": run,
-        "dust_one_fluid": {
-            "scheme": "full",
-            "law": "constant_k",
-            "drag_coefficient": p.drag_coefficient,
-        },
-        "dust_two_fluid": {"active": False},
-    }
     return InitialConditions(state, box, physics=physics)
 
 

@@ -22,6 +22,7 @@ from ashfall.config.spec import param
 from ashfall.registry import register_setup
 from ashfall.setups.base import InitialConditions, Setup
 from ashfall.setups.common import CommonParams
+from ashfall.setups.dustcommon import dust_scheme_physics, isothermal_inviscid_hydro
 from ashfall.setups.placing import cubic_lattice
 from ashfall.state import Box, ParticleState
 from ashfall.units import DIMENSIONLESS
@@ -52,23 +53,8 @@ def build(p: DustyDiffuseParams, units) -> InitialConditions:
     r2 = np.sum(x**2, axis=1)
     mixture_fields(state, np.where(r2 < p.r_c**2, p.eps0 * (1.0 - r2 / p.r_c**2), 0.0))
     box = Box(ndim, lo=lo, hi=hi, periodic=(True, True, True))
-    physics = {
-        "hydro": {
-            "eos": "isothermal",
-            "cs": p.cs,
-            "alpha": 0.0,
-            "alpha_min": 0.0,
-            "alpha_u": 0.0,
-            "switch": "none",
-        },
-        "dust_one_fluid": {
-            "scheme": "tva",
-            "law": "constant_ts",
-            "stopping_time": p.stopping_time,
-            "freeze_gas": True,
-        },
-        "dust_two_fluid": {"active": False},
-    }
+    drag = {"law": "constant_ts", "stopping_time": p.stopping_time, "freeze_gas": True}
+    physics = dust_scheme_physics("tva", isothermal_inviscid_hydro(p.cs), drag)
     return InitialConditions(state, box, physics=physics)
 
 

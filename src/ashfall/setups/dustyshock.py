@@ -28,6 +28,7 @@ from ashfall.neighbours.density import initial_density
 from ashfall.registry import register_setup
 from ashfall.setups.base import InitialConditions, Setup
 from ashfall.setups.common import CommonParams
+from ashfall.setups.dustcommon import dust_scheme_physics
 from ashfall.setups.sod import fermi_step, tube
 from ashfall.state import ParticleState
 from ashfall.state.particles import PARTICLE_TYPES
@@ -71,6 +72,8 @@ def build(p: DustyShockParams, units) -> InitialConditions:
     gas, box = tube(p, p.rho_left, p.rho_right, 0.0, 0.0, 0.0, 0.0)
     width = p.smooth / p.nx
     hydro = {"eos": p.eos, "gamma": p.gamma, "cs": p.cs}
+    drag = {"law": "constant_k", "drag_coefficient": p.drag_coefficient}
+    physics = dust_scheme_physics(p.method, hydro, drag)
     if p.method == "twofluid":
         n = gas.n
         x = np.concatenate([gas.x, gas.x])
@@ -84,11 +87,6 @@ def build(p: DustyShockParams, units) -> InitialConditions:
         is_gas = state.phase() == 0
         pressure = fermi_step(xs, p.p_left, p.p_right, width)
         state.u[is_gas] = pressure[is_gas] / ((p.gamma - 1.0) * state.rho[is_gas])
-        physics = {
-            "hydro": hydro,
-            "dust_two_fluid": {"law": "constant_k", "drag_coefficient": p.drag_coefficient},
-            "dust_one_fluid": {"active": False},
-        }
         return InitialConditions(state, box, physics=physics)
     from ashfall.physics.dust.one_fluid import mixture_fields
 
@@ -102,15 +100,6 @@ def build(p: DustyShockParams, units) -> InitialConditions:
     pressure = fermi_step(xs, p.p_left, p.p_right, width)
     state.u[:] = pressure * one_plus_d / ((p.gamma - 1.0) * state.rho)
     mixture_fields(state, np.full(state.n, p.dust_to_gas / one_plus_d))
-    physics = {
-        "hydro": hydro,
-        "dust_one_fluid": {
-            "scheme": "tva" if p.method == "tva" else "full",
-            "law": "constant_k",
-            "drag_coefficient": p.drag_coefficient,
-        },
-        "dust_two_fluid": {"active": False},
-    }
     return InitialConditions(state, box, physics=physics)
 
 

@@ -26,6 +26,11 @@ from ashfall.kernels import Kernel
 from ashfall.registry import register_setup
 from ashfall.setups.base import InitialConditions, Setup
 from ashfall.setups.common import CommonParams
+from ashfall.setups.dustcommon import (
+    dust_scheme_physics,
+    isothermal_inviscid_hydro,
+    two_phase_state,
+)
 from ashfall.setups.placing import (
     CLOSE_PACKED_DY,
     close_packed_lattice,
@@ -33,7 +38,6 @@ from ashfall.setups.placing import (
 )
 from ashfall.setups.sod import slab_layers
 from ashfall.state import Box, ParticleState
-from ashfall.state.particles import PARTICLE_TYPES
 from ashfall.units import DIMENSIONLESS
 
 METHODS = ("twofluid", "onefluid", "tva")
@@ -120,35 +124,16 @@ def build(p: DustyWaveParams, units) -> InitialConditions:
     n = len(x)
     perturbation = p.amplitude * np.sin(WAVENUMBER * (x[:, 0] - X0))
     rho_dust = p.dust_to_gas * p.rho_gas
-    hydro = {
-        "eos": "isothermal",
-        "cs": p.cs,
-        "alpha": 0.0,
-        "alpha_min": 0.0,
-        "alpha_u": 0.0,
-        "switch": "none",
-    }
+    hydro = isothermal_inviscid_hydro(p.cs)
+    drag = {"law": "constant_k", "drag_coefficient": p.drag_coefficient}
     # an h-rho solve far tighter than the amplitude (see the soundwave setup)
     run = {"htol": 1e-10}
+    physics = dust_scheme_physics(p.method, hydro, drag, run)
     if p.method == "twofluid":
-        pos = np.concatenate([x, x])
-        v = np.zeros_like(pos)
-        v[:, 0] = p.cs * np.concatenate([perturbation, perturbation])
-        mass = np.concatenate(
-            [np.full(n, p.rho_gas * volume / n), np.full(n, rho_dust * volume / n)]
-        )
-        rho = np.concatenate([p.rho_gas * (1.0 + perturbation), rho_dust * (1.0 + perturbation)])
-        ptype = np.concatenate(
-            [np.full(n, PARTICLE_TYPES["gas"]), np.full(n, PARTICLE_TYPES["dust"])]
-        ).astype(np.int8)
-        h = smoothing_length_guess(mass, rho, p.hfact, p.ndim)
-        state = ParticleState(pos, v, mass, h, np.zeros(2 * n), ptype)
-        physics = {
-            "hydro": hydro,
-            "run": run,
-            "dust_two_fluid": {"law": "constant_k", "drag_coefficient": p.drag_coefficient},
-            "dust_one_fluid": {"active": False},
-        }
+        v = p.cs * perturbation
+        m_gas, m_dust = p.rho_gas * volume / n, rho_dust * volume / n
+        rho_g, rho_d = p.rho_gas * (1.0 + perturbation), rho_dust * (1.0 + perturbation)
+        state = two_phase_state(x, x, v, v, m_gas, m_dust, rho_g, rho_d, p.hfact, p.ndim)
         return InitialConditions(state, box, physics=physics)
     from ashfall.physics.dust.one_fluid import mixture_fields
 
@@ -159,16 +144,6 @@ def build(p: DustyWaveParams, units) -> InitialConditions:
     h = smoothing_length_guess(mass, rho_total * (1.0 + perturbation), p.hfact, p.ndim)
     state = ParticleState(x, v, mass, h, np.zeros(n))
     mixture_fields(state, np.full(n, rho_dust / rho_total))
-    physics = {
-        "hydro": hydro,
-        "run": run,
-        "dust_one_fluid": {
-            "scheme": "tva" if p.method == "tva" else "full",
-            "law": "constant_k",
-            "drag_coefficient": p.drag_coefficient,
-        },
-        "dust_two_fluid": {"active": False},
-    }
     return InitialConditions(state, box, physics=physics)
 
 

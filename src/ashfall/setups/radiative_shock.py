@@ -13,15 +13,15 @@ x in [-1, 1] (+-1e15 cm) in 1D, with boundary particles beyond each end holding 
 state: gas at 1500 K in equilibrium with its radiation, a far-field bath at 1500 K for the
 radiation.
 
-Inflow boundaries (``inflow = true``, the default): the boundary reservoir reaches
-v t_max beyond twice the kernel support, and :func:`advance_inflow`, called after every step,
-moves the boundary particles with the inflow speed and turns those that cross |x| = 1 into gas,
-so the upstream gas stays in contact with the bath. With ``inflow = false`` the boundary
-particles stay where they are (Phantom's fixed boundary particles): the inflowing gas then
-detaches from them (a gap of ~6 particle spacings by t = 5e8 s, wider than the kernel
-support), which cuts the radiation off from the bath and lets a rarefaction cool the ends.
-In the optically thin runs the whole tube is radiatively coupled, so that gap sets the
-temperature of the plateau (1442 K instead of 1500 K at kappa = 4e-5): docs/radiation.md.
+Boundary particles move with their fixed inflow velocity (as every boundary particle does in
+ashfall and in Phantom), so the upstream gas stays in contact with them and with the bath.
+With inflow boundaries (``inflow = true``, the default) the boundary reservoir reaches
+v t_max beyond twice the kernel support and :func:`inflow_boundary`, run by the Simulation
+after every step, turns those that cross |x| = 1 into gas; with ``inflow = false`` they stay
+boundary particles (a reservoir of twice the kernel support that moves in with the flow).
+Boundary particles that stood still instead let the inflowing gas detach from them (a gap of
+~6 spacings by t = 5e8 s), which cut the radiation off from the bath and let a rarefaction
+cool the ends (T_2 = 1442 K instead of 1500 K at kappa = 4e-5): docs/radiation.md.
 """
 
 from __future__ import annotations
@@ -75,8 +75,8 @@ class RadiativeShockParams(CommonParams):
     )
     inflow: bool = param(
         True,
-        "inflow boundaries: boundary particles move with the inflow and become gas as they "
-        "enter (see advance_inflow); false: fixed boundary particles",
+        "inflow boundaries: boundary particles become gas as they enter (see "
+        "inflow_boundary); false: they stay boundary particles, moving with the inflow",
     )
 
 
@@ -113,15 +113,16 @@ def build(p: RadiativeShockParams, units) -> InitialConditions:
     return InitialConditions(state, box, physics=physics)
 
 
-def advance_inflow(state, dt) -> int:
-    """The inflow boundary condition, to be applied after each step of length dt: boundary
-    particles move with their (fixed) inflow velocity, and those that have crossed |x| = 1
-    become gas. Their u and xi are the inflow state (boundary particles keep both), so the gas
-    that enters is the upstream state and the upstream gas never detaches from the
-    boundary's radiation bath. Returns the number of particles that became gas."""
-    boundary = state.ptype == PARTICLE_TYPES["boundary"]
-    state.x[boundary] += dt * state.v[boundary]
-    entering = boundary & (np.abs(state.x[:, 0]) <= 1.0)
+def inflow_boundary(p: RadiativeShockParams, state) -> int:
+    """The inflow boundary condition, applied by the Simulation after every step
+    (``Setup.after_step``): boundary particles move with their fixed inflow velocity (as all
+    boundary particles do), and with ``inflow`` on those that have crossed |x| = 1 become
+    gas. Their u and xi are the inflow state (boundary particles keep both), so the gas that
+    enters is the upstream state and the upstream gas never detaches from the boundary's
+    radiation bath. Returns the number of particles that became gas."""
+    if not p.inflow:
+        return 0
+    entering = (state.ptype == PARTICLE_TYPES["boundary"]) & (np.abs(state.x[:, 0]) <= 1.0)
     state.ptype[entering] = PARTICLE_TYPES["gas"]
     return int(np.count_nonzero(entering))
 
@@ -150,5 +151,6 @@ RADIATIVE_SHOCK = register_setup(
         build,
         SHOCK_UNITS,
         exact,
+        after_step=inflow_boundary,
     )
 )

@@ -15,9 +15,10 @@ from numba import njit, prange
 
 from ashfall.kernels._shapes import NORMS, RADII, kernel_shape
 from ashfall.neighbours._periodic import separation
-from ashfall.physics.dust.drag import stopping_time
+from ashfall.physics.dust.drag import drag_stopping_time
 from ashfall.physics.dust.formulas import (
     dust_fraction_from_s,
+    gas_adiabatic_index,
     relaxation_weight,
     s_from_dust_fraction,
 )
@@ -38,12 +39,7 @@ def mixture_kernel(
     delta_v,
     sound_speed,
     pressure,
-    law,
-    grain_size,
-    grain_density,
-    mean_free_path_column,
-    drag_coefficient,
-    fixed_stopping_time,
+    drag,
     rescale_sound_speed,
     eps,
     stopping_time_out,
@@ -55,6 +51,8 @@ def mixture_kernel(
     rho_d = eps rho and the gas sound speed (drag.py with the mixture density, Laibe & Price
     2014a). With ``rescale_sound_speed`` the sound speed becomes the mixture's,
     c_s sqrt(1 - eps) (the signal speed of the strongly coupled mixture, Laibe & Price 2014b).
+    ``drag`` is the tuple of :meth:`~ashfall.physics.dust.drag.DragConstants.as_tuple`; the
+    index relating c_s to v_th is rho c_s^2/P_hydro (eq. D2, 1 without pressure).
     """
     for a in prange(rho.shape[0]):
         if phase[a] != 0:
@@ -65,21 +63,9 @@ def mixture_kernel(
         eps[a] = e
         cs_gas = sound_speed[a]
         p_hydro = pressure[a]
-        gamma = rho[a] * cs_gas * cs_gas / p_hydro if p_hydro > 0.0 else 1.0
+        gamma = gas_adiabatic_index(rho[a], p_hydro, cs_gas)
         dv2 = delta_v[a, 0] ** 2 + delta_v[a, 1] ** 2 + delta_v[a, 2] ** 2
-        t_s = stopping_time(
-            law,
-            grain_size,
-            grain_density,
-            (1.0 - e) * rho[a],
-            e * rho[a],
-            cs_gas,
-            dv2,
-            gamma,
-            mean_free_path_column,
-            drag_coefficient,
-            fixed_stopping_time,
-        )
+        t_s = drag_stopping_time(drag, drag[1], (1.0 - e) * rho[a], e * rho[a], cs_gas, dv2, gamma)
         stopping_time_out[a] = t_s if t_s < NO_DRAG else NO_DRAG
         pressure[a] = (1.0 - e) * p_hydro
         if rescale_sound_speed:

@@ -18,7 +18,7 @@ from numba import njit, prange
 
 from ashfall.kernels._shapes import NORMS, RADII, kernel_shape
 from ashfall.neighbours._periodic import separation
-from ashfall.physics.dust.drag import DRAG_CONSTANT_K, DRAG_CONSTANT_TS, stopping_time
+from ashfall.physics.dust.drag import DRAG_CONSTANT_K, DRAG_CONSTANT_TS, drag_stopping_time
 from ashfall.physics.dust.formulas import gas_adiabatic_index, relaxation_weight
 
 GAS, DUST = 0, 1
@@ -37,66 +37,63 @@ def _gas_weight(a, b, x, h, period, kid, ndim, norm, radius):
 
 
 @njit(inline="always", cache=True)
-def grain_stopping_time(
-    law,
-    grain_size,
-    grain_density,
-    rho_gas,
-    rho_dust,
-    sound_speed,
-    gamma,
-    dv2,
-    mean_free_path_column,
-    drag_coefficient,
-    fixed_stopping_time,
-):
+def _gas_mass_weight(a, b, phase, m, x, h, period, kid, ndim, norm, radius):
+    """m_b W(|x_a - x_b|, h_b) of neighbour b at grain a where b is gas (eq. S1), else 0."""
+    if phase[b] != GAS:
+        return 0.0
+    return m[b] * _gas_weight(a, b, x, h, period, kid, ndim, norm, radius)
+
+
+@njit(inline="always", cache=True)
+def _grain_weight(a, b, phase, rho_gas, x, h, period, kid, ndim, norm, radius):
+    """W(|x_b - x_a|, h_a), the kernel of gas particle a at neighbour b, where b is a grain
+    with gas at its position (rho_g(x_b) > 0), else 0: the weight of a's share of b's drag
+    (eqs. S5, S6)."""
+    if phase[b] != DUST or not rho_gas[b] > 0.0:
+        return 0.0
+    return _gas_weight(b, a, x, h, period, kid, ndim, norm, radius)
+
+
+@njit(inline="always", cache=True)
+def grain_stopping_time(drag, grain_size, rho_gas, rho_dust, sound_speed, gamma, dv2):
     """Stopping time t_d of a grain in the gas interpolated at its position (eq. S2).
 
     The time of the dust equation dv_d/dt = -(v_d - v_g)/t_d: the single-grain time of
     :func:`ashfall.physics.dust.drag.stopping_time` with rho_dust = 0 for the physical laws
     (Epstein, Stokes; t_d = rho_grain s/(rho_g v_th f) in Epstein), rho_d/K for
     ``constant_k`` (so that the mixture relaxes on rho_g rho_d/(K rho), eq. D10) and the
-    fixed t_s for ``constant_ts``. Infinite without gas.
+    fixed t_s for ``constant_ts``. Infinite without gas. ``drag`` is the tuple of
+    :meth:`ashfall.physics.dust.drag.DragConstants.as_tuple`.
     """
     if not rho_gas > 0.0:
         return math.inf
+    law = drag[0]
     if law == DRAG_CONSTANT_K:
+        drag_coefficient = drag[4]
         if drag_coefficient <= 0.0:
             return math.inf
         return rho_dust / drag_coefficient
     if law == DRAG_CONSTANT_TS:
-        return fixed_stopping_time
-    return stopping_time(
-        law,
-        grain_size,
-        grain_density,
-        rho_gas,
-        0.0,
-        sound_speed,
-        dv2,
-        gamma,
-        mean_free_path_column,
-        drag_coefficient,
-        fixed_stopping_time,
-    )
+        return drag[5]
+    return drag_stopping_time(drag, grain_size, rho_gas, 0.0, sound_speed, dv2, gamma)
 
 
 @njit(parallel=True, cache=True)
 def gas_at_grains_kernel(
     phase,
     x,
-    v,
     m,
     h,
-    rho,
-    sound_speed,
-    pressure,
-    accel,
     indptr,
     indices,
     period,
     kid,
     ndim,
+    v,
+    rho,
+    sound_speed,
+    pressure,
+    accel,
     rho_gas,
     v_gas,
     cs_gas,
@@ -127,9 +124,7 @@ def gas_at_grains_kernel(
         if phase[a] == DUST:
             for k in range(indptr[a], indptr[a + 1]):
                 b = np.int64(indices[k])
-                if phase[b] != GAS:
-                    continue
-                w = m[b] * _gas_weight(a, b, x, h, period, kid, ndim, norm, radius)
+                w = _gas_mass_weight(a, b, phase, m, x, h, period, kid, ndim, norm, radius)
                 if w == 0.0:
                     continue
                 rho_sum += w
@@ -170,18 +165,15 @@ def stopping_time_kernel(
     v_gas,
     cs_gas,
     gamma_gas,
-    law,
-    grain_density,
-    mean_free_path_column,
-    drag_coefficient,
-    fixed_stopping_time,
+    drag,
     out_stopping_time,
 ):
     """t_d of every grain from the interpolated gas (eq. S2); inf for gas rows and bare grains.
 
     ``rho`` is the particle's own SPH density, which for a grain is the dust density rho_d
     (the density sum runs over one phase), used by ``constant_k``; ``grain_size`` is per
-    particle so that a grown size enters here.
+    particle so that a grown size enters here; ``drag`` the tuple of
+    :meth:`~ashfall.physics.dust.drag.DragConstants.as_tuple` (its grain size unused).
     """
     n = v.shape[0]
     for a in prange(n):
@@ -191,17 +183,13 @@ def stopping_time_kernel(
             dvy = v[a, 1] - v_gas[a, 1]
             dvz = v[a, 2] - v_gas[a, 2]
             t_d = grain_stopping_time(
-                law,
+                drag,
                 grain_size[a],
-                grain_density,
                 rho_gas[a],
                 rho[a],
                 cs_gas[a],
                 gamma_gas[a],
                 dvx * dvx + dvy * dvy + dvz * dvz,
-                mean_free_path_column,
-                drag_coefficient,
-                fixed_stopping_time,
             )
         out_stopping_time[a] = t_d
 
@@ -219,15 +207,15 @@ def explicit_rates_kernel(
     phase,
     active,
     x,
-    v,
     m,
     h,
-    rho,
     indptr,
     indices,
     period,
     kid,
     ndim,
+    v,
+    rho,
     rho_gas,
     v_gas,
     grain_stopping_time,
@@ -259,10 +247,7 @@ def explicit_rates_kernel(
         elif active[a] and phase[a] == GAS and back_reaction:
             for k in range(indptr[a], indptr[a + 1]):
                 b = np.int64(indices[k])
-                if phase[b] != DUST or not rho_gas[b] > 0.0:
-                    continue
-                # the weight is the kernel of the gas particle a at the grain b
-                w = _gas_weight(b, a, x, h, period, kid, ndim, norm, radius)
+                w = _grain_weight(a, b, phase, rho_gas, x, h, period, kid, ndim, norm, radius)
                 if w == 0.0:
                     continue
                 f = m[b] * w / (rho_gas[b] * grain_stopping_time[b])
@@ -365,9 +350,7 @@ def gas_impulse_kernel(
         if active[a] and phase[a] == GAS:
             for k in range(indptr[a], indptr[a + 1]):
                 b = np.int64(indices[k])
-                if phase[b] != DUST or not rho_gas[b] > 0.0:
-                    continue
-                w = _gas_weight(b, a, x, h, period, kid, ndim, norm, radius)
+                w = _grain_weight(a, b, phase, rho_gas, x, h, period, kid, ndim, norm, radius)
                 if w == 0.0:
                     continue
                 f = m[b] * w / rho_gas[b]
@@ -413,9 +396,7 @@ def grain_work_kernel(
             gz = 0.0
             for k in range(indptr[a], indptr[a + 1]):
                 b = np.int64(indices[k])
-                if phase[b] != GAS:
-                    continue
-                w = m[b] * _gas_weight(a, b, x, h, period, kid, ndim, norm, radius)
+                w = _gas_mass_weight(a, b, phase, m, x, h, period, kid, ndim, norm, radius)
                 if w == 0.0:
                     continue
                 gx += w * (v_old[b, 0] + v_new[b, 0])
@@ -448,8 +429,8 @@ def gas_heating_kernel(
         if active[a] and phase[a] == GAS:
             for k in range(indptr[a], indptr[a + 1]):
                 b = np.int64(indices[k])
-                if phase[b] != DUST or not rho_gas[b] > 0.0:
+                w = _grain_weight(a, b, phase, rho_gas, x, h, period, kid, ndim, norm, radius)
+                if w == 0.0:
                     continue
-                w = _gas_weight(b, a, x, h, period, kid, ndim, norm, radius)
                 heat += w * work[b] / rho_gas[b]
         du[a] = heat

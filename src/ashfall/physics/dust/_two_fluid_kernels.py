@@ -6,6 +6,14 @@ its gas neighbours with *their* smoothing lengths, so that both rows of a pair s
 drag kernel D(r_ab, h_gas) and the pair forces are equal and opposite (Laibe & Price 2012a,
 MNRAS 420, 2345). Boundary particles are gas (``phase`` 0); sinks (phase 2) feel no drag.
 Equation numbers are those of docs/dust.md.
+
+The drag loops take the pair state as one flat tuple ``pair`` = (x, v, m, rho, h,
+sound_speed, pressure, period, kid, ndim, drag_norm, *drag), ``drag`` the six numbers of
+:meth:`~ashfall.physics.dust.drag.DragConstants.as_tuple` (flat: numba's parallel loops take
+no nested tuple); every pair term is computed by the one inlined :func:`_pair`. Each parallel
+loop unpacks ``pair`` before its ``prange`` and packs it again as ``row_pair`` inside: numba
+hands a tuple to the outlined loop body in memory and reloads its items at every pair (the
+drag passes measured 10-30% slower that way), while the unpacked items stay in registers.
 """
 
 from __future__ import annotations
@@ -29,6 +37,27 @@ from ashfall.physics.dust.formulas import (
 GAS, DUST = 0, 1
 
 
+@njit(inline="always", cache=True)
+def _add_gradient_pair(grad_v, a, b, x, v, m, h, period, kid, ndim, reach2, grad_norm):
+    """Add particle b's term of (dv_i/dx_j)_a to grad_v[a] (Price 2012, eq. 31; eq. T10).
+
+    -(m_b/(Omega_a rho_a)) (v_a - v_b)_i dW_ab(h_a)/dx_j, with
+    grad_norm = C_norm / (h_a^(ndim+1) Omega_a rho_a); nothing outside the kernel
+    (r^2 >= reach2) or for coincident particles.
+    """
+    dx, dy, dz, r2 = separation(x, a, b, period)
+    if r2 == 0.0 or r2 >= reach2:
+        return
+    r = math.sqrt(r2)
+    _, df = kernel_shape(r / h[a], kid, ndim)
+    f = -m[b] * grad_norm * df / r
+    for i in range(3):
+        dv = v[a, i] - v[b, i]
+        grad_v[a, 3 * i] += f * dv * dx
+        grad_v[a, 3 * i + 1] += f * dv * dy
+        grad_v[a, 3 * i + 2] += f * dv * dz
+
+
 @njit(parallel=True, cache=True)
 def velocity_gradient_kernel(
     phase, x, v, m, rho, h, omega, indptr, indices, period, kid, ndim, grad_v
@@ -49,54 +78,17 @@ def velocity_gradient_kernel(
         if phase_a != GAS and phase_a != DUST:
             continue
         ha = h[a]
-        grad_norm = norm / ha ** (ndim + 1)
+        reach2 = (radius * ha) ** 2
+        grad_norm = norm / ha ** (ndim + 1) / (omega[a] * rho[a])
         for k in range(indptr[a], indptr[a + 1]):
             b = indices[k]
             if phase[b] != phase_a:
                 continue
-            dx, dy, dz, r2 = separation(x, a, b, period)
-            if r2 == 0.0:
-                continue
-            r = math.sqrt(r2)
-            q = r / ha
-            if q >= radius:
-                continue
-            _, df = kernel_shape(q, kid, ndim)
-            # -(m_b / (Omega_a rho_a)) dW/dr / r, times dv_i dx_j below
-            f = -m[b] * grad_norm * df / (r * omega[a] * rho[a])
-            for i in range(3):
-                dv = v[a, i] - v[b, i]
-                grad_v[a, 3 * i] += f * dv * dx
-                grad_v[a, 3 * i + 1] += f * dv * dy
-                grad_v[a, 3 * i + 2] += f * dv * dz
+            _add_gradient_pair(grad_v, a, b, x, v, m, h, period, kid, ndim, reach2, grad_norm)
 
 
 @njit(inline="always", cache=True)
-def _pair(
-    a,
-    b,
-    gas,
-    dust,
-    x,
-    v,
-    grad_v,
-    reconstruct,
-    m,
-    rho,
-    h,
-    sound_speed,
-    pressure,
-    period,
-    kid,
-    ndim,
-    drag_norm,
-    law,
-    grain_size,
-    grain_density,
-    mean_free_path_column,
-    drag_coefficient,
-    fixed_stopping_time,
-):
+def _pair(a, b, gas, dust, grad_v, reconstruct, pair):
     """Geometry, stopping time and drag weight of the gas-dust pair (gas, dust) seen from
     row a with neighbour b (one of them is ``gas``, the other ``dust``).
 
@@ -105,6 +97,8 @@ def _pair(
     w = m_b D(r_ab, h_gas) / (t_s (rho_gas + rho_dust)) and the volume term
     (m_b/rho_b) D(r_ab, h_gas) of the kernel sum S_a (eq. T3); w = 0 outside the kernel.
     """
+    x, v, m, rho, h, sound_speed, pressure, period, kid, ndim, drag_norm = pair[:11]
+    drag = pair[11:]
     dx, dy, dz, r2 = separation(x, a, b, period)
     h_gas = h[gas]
     reach = RADII[kid] * h_gas
@@ -128,17 +122,12 @@ def _pair(
     dvy = v[a, 1] - v[b, 1]
     dvz = v[a, 2] - v[b, 2]
     t_s = pair_stopping_time(
-        law,
-        grain_size,
-        grain_density,
+        drag,
         rho[gas],
         rho[dust],
         sound_speed[gas],
         pressure[gas],
         dvx * dvx + dvy * dvy + dvz * dvz,
-        mean_free_path_column,
-        drag_coefficient,
-        fixed_stopping_time,
     )
     weight = pair_drag_weight(m[b], d_kernel, t_s, rho[gas], rho[dust])
     proj = dvx * rx + dvy * ry + dvz * rz
@@ -151,133 +140,58 @@ def _pair(
     return rx, ry, rz, proj, proj_star, t_s, weight, m[b] / rho[b] * d_kernel
 
 
-@njit(parallel=True, cache=True)
-def kernel_sum_kernel(
-    phase,
-    x,
-    v,
-    grad_v,
-    reconstruct,
-    m,
-    rho,
-    h,
-    sound_speed,
-    pressure,
-    indptr,
-    indices,
-    period,
-    kid,
-    ndim,
-    drag_norm,
-    law,
-    grain_size,
-    grain_density,
-    mean_free_path_column,
-    drag_coefficient,
-    fixed_stopping_time,
-    kernel_sum,
-    stopping_time,
-):
-    """The drag-kernel sum S_a and the shortest pair stopping time of every particle.
-
-    S_a = sum_b (m_b/rho_b) D(r_ab, h_gas) over the particles of the other phase (eq. T3):
-    1 in the continuum, within about 1% of it on a lattice at h_fact = 1.2. The pair weights
-    are divided by (S_a + S_b)/2 when the drag is locally normalised (eq. T3b).
-    ``stopping_time`` is inf for a particle without any drag pair.
-    """
-    n = x.shape[0]
-    for a in prange(n):
-        total = 0.0
-        ts_min = math.inf
-        phase_a = phase[a]
-        if phase_a == GAS or phase_a == DUST:
-            for k in range(indptr[a], indptr[a + 1]):
-                b = np.int64(indices[k])
-                if phase[b] == phase_a or phase[b] > DUST:
-                    continue
-                # the prange index and the int32 neighbour index unify to float: cast both
-                gas = np.int64(a) if phase_a == GAS else b
-                dust = b if phase_a == GAS else np.int64(a)
-                _, _, _, _, _, t_s, w, volume = _pair(
-                    a,
-                    b,
-                    gas,
-                    dust,
-                    x,
-                    v,
-                    grad_v,
-                    reconstruct,
-                    m,
-                    rho,
-                    h,
-                    sound_speed,
-                    pressure,
-                    period,
-                    kid,
-                    ndim,
-                    drag_norm,
-                    law,
-                    grain_size,
-                    grain_density,
-                    mean_free_path_column,
-                    drag_coefficient,
-                    fixed_stopping_time,
-                )
-                if w == 0.0:
-                    continue
-                total += volume
-                if t_s < ts_min:
-                    ts_min = t_s
-        kernel_sum[a] = total
-        stopping_time[a] = ts_min
+@njit(inline="always", cache=True)
+def _drag_pair(a, b, phase, grad_v, reconstruct, pair):
+    """:func:`_pair` of row a (gas or dust) with neighbour b where b is of the other phase;
+    w = 0 (no pair) where b is of a's own phase or neither gas nor dust."""
+    phase_a = phase[a]
+    phase_b = phase[b]
+    if phase_b == phase_a or phase_b > DUST:
+        return 0.0, 0.0, 0.0, 0.0, 0.0, math.inf, 0.0, 0.0
+    # the prange index and the int32 neighbour index unify to float: cast both
+    row = np.int64(a)
+    other = np.int64(b)
+    gas = row if phase_a == GAS else other
+    dust = other if phase_a == GAS else row
+    return _pair(row, other, gas, dust, grad_v, reconstruct, pair)
 
 
 @njit(parallel=True, cache=True)
 def gradient_and_kernel_sum_kernel(
     phase,
-    x,
-    v,
-    grad_v,
-    reconstruct,
-    m,
-    rho,
-    h,
-    sound_speed,
-    pressure,
     indptr,
     indices,
-    period,
-    kid,
-    ndim,
-    drag_norm,
-    law,
-    grain_size,
-    grain_density,
-    mean_free_path_column,
-    drag_coefficient,
-    fixed_stopping_time,
+    grad_v,
+    reconstruct,
+    pair,
     omega,
     kernel_sum,
     stopping_time,
     pair_slots,
     pair_count,
 ):
-    """:func:`velocity_gradient_kernel` and :func:`kernel_sum_kernel` in one neighbour pass.
+    """Velocity gradient, drag-kernel sum S_a and shortest pair stopping time in one pass.
 
     A particle's own-phase neighbours give its velocity gradient (Price 2012, eq. 31; written
-    into ``grad_v`` when ``reconstruct``), the other phase its drag-kernel sum S_a (eq. T3)
-    and shortest pair stopping time: one sweep of the mixed neighbour list instead of two.
-    The pair terms here never read the gradient, which is still being summed.
+    into ``grad_v`` when ``reconstruct``, as :func:`velocity_gradient_kernel`), the other
+    phase its drag-kernel sum S_a = sum_b (m_b/rho_b) D(r_ab, h_gas) (eq. T3: 1 in the
+    continuum, within about 1% of it on a lattice at h_fact = 1.2; the pair weights are
+    divided by (S_a + S_b)/2 when the drag is locally normalised, eq. T3b) and shortest pair
+    stopping time (inf for a particle without any drag pair): one sweep of the mixed
+    neighbour list instead of two. The pair terms here never read the gradient, which is
+    still being summed.
 
     The drag partners found (the other phase inside the gas kernel, w_ab > 0) are written to
     ``pair_slots[indptr[a]:indptr[a] + pair_count[a]]``: the later passes of the step loop
     over them only (:func:`compact_pairs`), not over the whole mixed list, of which they are
     under half (the own phase, the list's skin).
     """
+    x, v, m, rho, h, c_s, p, period, kid, ndim, c_d, d0, d1, d2, d3, d4, d5 = pair
     n = x.shape[0]
     radius = RADII[kid]
     norm = NORMS[kid, ndim - 1]
     for a in prange(n):
+        row_pair = (x, v, m, rho, h, c_s, p, period, kid, ndim, c_d, d0, d1, d2, d3, d4, d5)
         if reconstruct:
             for i in range(9):
                 grad_v[a, i] = 0.0
@@ -291,51 +205,13 @@ def gradient_and_kernel_sum_kernel(
             grad_norm = norm / ha ** (ndim + 1) / (omega[a] * rho[a])
             for k in range(indptr[a], indptr[a + 1]):
                 b = np.int64(indices[k])
-                phase_b = phase[b]
-                if phase_b == phase_a:
-                    if not reconstruct:
-                        continue
-                    dx, dy, dz, r2 = separation(x, a, b, period)
-                    if r2 == 0.0 or r2 >= reach2:
-                        continue
-                    r = math.sqrt(r2)
-                    _, df = kernel_shape(r / ha, kid, ndim)
-                    f = -m[b] * grad_norm * df / r
-                    for i in range(3):
-                        dv = v[a, i] - v[b, i]
-                        grad_v[a, 3 * i] += f * dv * dx
-                        grad_v[a, 3 * i + 1] += f * dv * dy
-                        grad_v[a, 3 * i + 2] += f * dv * dz
+                if phase[b] == phase_a:
+                    if reconstruct:
+                        _add_gradient_pair(
+                            grad_v, a, b, x, v, m, h, period, kid, ndim, reach2, grad_norm
+                        )
                     continue
-                if phase_b > DUST:
-                    continue
-                gas = np.int64(a) if phase_a == GAS else b
-                dust = b if phase_a == GAS else np.int64(a)
-                _, _, _, _, _, t_s, w, volume = _pair(
-                    a,
-                    b,
-                    gas,
-                    dust,
-                    x,
-                    v,
-                    grad_v,
-                    False,
-                    m,
-                    rho,
-                    h,
-                    sound_speed,
-                    pressure,
-                    period,
-                    kid,
-                    ndim,
-                    drag_norm,
-                    law,
-                    grain_size,
-                    grain_density,
-                    mean_free_path_column,
-                    drag_coefficient,
-                    fixed_stopping_time,
-                )
+                _, _, _, _, _, t_s, w, volume = _drag_pair(a, b, phase, grad_v, False, row_pair)
                 if w == 0.0:
                     continue
                 pair_slots[indptr[a] + found] = b
@@ -368,27 +244,11 @@ def _correction(kernel_sum, a, b):
 @njit(parallel=True, cache=True)
 def drag_rates_kernel(
     phase,
-    x,
-    v,
-    grad_v,
-    reconstruct,
-    m,
-    rho,
-    h,
-    sound_speed,
-    pressure,
     indptr,
     indices,
-    period,
-    kid,
-    ndim,
-    drag_norm,
-    law,
-    grain_size,
-    grain_density,
-    mean_free_path_column,
-    drag_coefficient,
-    fixed_stopping_time,
+    grad_v,
+    reconstruct,
+    pair,
     kernel_sum,
     accel,
     dudt,
@@ -408,8 +268,9 @@ def drag_rates_kernel(
     ``relaxation_rate`` Lambda_a = sum_b w_ab (eq. T7; ~ K/rho_a in a uniform mixture) is the
     rate at which the particle's velocity relaxes towards the other phase.
     """
-    n = x.shape[0]
-    for a in prange(n):
+    x, v, m, rho, h, c_s, p, period, kid, ndim, c_d, d0, d1, d2, d3, d4, d5 = pair
+    for a in prange(phase.shape[0]):
+        row_pair = (x, v, m, rho, h, c_s, p, period, kid, ndim, c_d, d0, d1, d2, d3, d4, d5)
         ax = 0.0
         ay = 0.0
         az = 0.0
@@ -418,36 +279,9 @@ def drag_rates_kernel(
         phase_a = phase[a]
         if phase_a == GAS or phase_a == DUST:
             for k in range(indptr[a], indptr[a + 1]):
-                b = np.int64(indices[k])
-                if phase[b] == phase_a or phase[b] > DUST:
-                    continue
-                # the prange index and the int32 neighbour index unify to float: cast both
-                gas = np.int64(a) if phase_a == GAS else b
-                dust = b if phase_a == GAS else np.int64(a)
-                rx, ry, rz, proj, proj_star, _, w, _ = _pair(
-                    a,
-                    b,
-                    gas,
-                    dust,
-                    x,
-                    v,
-                    grad_v,
-                    reconstruct,
-                    m,
-                    rho,
-                    h,
-                    sound_speed,
-                    pressure,
-                    period,
-                    kid,
-                    ndim,
-                    drag_norm,
-                    law,
-                    grain_size,
-                    grain_density,
-                    mean_free_path_column,
-                    drag_coefficient,
-                    fixed_stopping_time,
+                b = indices[k]
+                rx, ry, rz, proj, proj_star, _, w, _ = _drag_pair(
+                    a, b, phase, grad_v, reconstruct, row_pair
                 )
                 if w == 0.0:
                     continue
@@ -469,27 +303,11 @@ def drag_rates_kernel(
 def implicit_velocity_kernel(
     phase,
     active,
-    x,
-    v,
-    grad_v,
-    reconstruct,
-    m,
-    rho,
-    h,
-    sound_speed,
-    pressure,
     indptr,
     indices,
-    period,
-    kid,
-    ndim,
-    drag_norm,
-    law,
-    grain_size,
-    grain_density,
-    mean_free_path_column,
-    drag_coefficient,
-    fixed_stopping_time,
+    grad_v,
+    reconstruct,
+    pair,
     kernel_sum,
     relaxation_rate,
     dt,
@@ -506,8 +324,9 @@ def implicit_velocity_kernel(
     update dissipative for any dt (docs/dust.md, "Implicit drag"). In a uniform mixture it is
     the exact solution dv -> dv exp(-dt/t_s). Inactive (boundary) particles keep v.
     """
-    n = x.shape[0]
-    for a in prange(n):
+    x, v, m, rho, h, c_s, p, period, kid, ndim, c_d, d0, d1, d2, d3, d4, d5 = pair
+    for a in prange(phase.shape[0]):
+        row_pair = (x, v, m, rho, h, c_s, p, period, kid, ndim, c_d, d0, d1, d2, d3, d4, d5)
         vx = v[a, 0]
         vy = v[a, 1]
         vz = v[a, 2]
@@ -515,36 +334,9 @@ def implicit_velocity_kernel(
         if active[a] and (phase_a == GAS or phase_a == DUST):
             rate_a = relaxation_rate[a]
             for k in range(indptr[a], indptr[a + 1]):
-                b = np.int64(indices[k])
-                if phase[b] == phase_a or phase[b] > DUST:
-                    continue
-                # the prange index and the int32 neighbour index unify to float: cast both
-                gas = np.int64(a) if phase_a == GAS else b
-                dust = b if phase_a == GAS else np.int64(a)
-                rx, ry, rz, proj, proj_star, _, w, _ = _pair(
-                    a,
-                    b,
-                    gas,
-                    dust,
-                    x,
-                    v,
-                    grad_v,
-                    reconstruct,
-                    m,
-                    rho,
-                    h,
-                    sound_speed,
-                    pressure,
-                    period,
-                    kid,
-                    ndim,
-                    drag_norm,
-                    law,
-                    grain_size,
-                    grain_density,
-                    mean_free_path_column,
-                    drag_coefficient,
-                    fixed_stopping_time,
+                b = indices[k]
+                rx, ry, rz, proj, proj_star, _, w, _ = _drag_pair(
+                    a, b, phase, grad_v, reconstruct, row_pair
                 )
                 if w == 0.0:
                     continue
@@ -562,27 +354,11 @@ def implicit_velocity_kernel(
 def implicit_heating_kernel(
     phase,
     active,
-    x,
-    v,
-    grad_v,
-    reconstruct,
-    m,
-    rho,
-    h,
-    sound_speed,
-    pressure,
     indptr,
     indices,
-    period,
-    kid,
-    ndim,
-    drag_norm,
-    law,
-    grain_size,
-    grain_density,
-    mean_free_path_column,
-    drag_coefficient,
-    fixed_stopping_time,
+    grad_v,
+    reconstruct,
+    pair,
     kernel_sum,
     relaxation_rate,
     dt,
@@ -597,40 +373,16 @@ def implicit_heating_kernel(
     du_a = nu sum_j w_aj E_aj (v_aj . r_hat)(vbar_aj . r_hat), so that kinetic plus thermal
     energy is conserved to round-off when every particle is active.
     """
-    n = x.shape[0]
-    for a in prange(n):
+    x, v, m, rho, h, c_s, p, period, kid, ndim, c_d, d0, d1, d2, d3, d4, d5 = pair
+    for a in prange(phase.shape[0]):
+        row_pair = (x, v, m, rho, h, c_s, p, period, kid, ndim, c_d, d0, d1, d2, d3, d4, d5)
         heat = 0.0
         if active[a] and phase[a] == GAS:
             rate_a = relaxation_rate[a]
             for k in range(indptr[a], indptr[a + 1]):
-                b = np.int64(indices[k])
-                if phase[b] != DUST:
-                    continue
-                gas = np.int64(a)
-                rx, ry, rz, proj, proj_star, _, w, _ = _pair(
-                    a,
-                    b,
-                    gas,
-                    b,
-                    x,
-                    v,
-                    grad_v,
-                    reconstruct,
-                    m,
-                    rho,
-                    h,
-                    sound_speed,
-                    pressure,
-                    period,
-                    kid,
-                    ndim,
-                    drag_norm,
-                    law,
-                    grain_size,
-                    grain_density,
-                    mean_free_path_column,
-                    drag_coefficient,
-                    fixed_stopping_time,
+                b = indices[k]
+                rx, ry, rz, proj, proj_star, _, w, _ = _drag_pair(
+                    a, b, phase, grad_v, reconstruct, row_pair
                 )
                 if w == 0.0:
                     continue

@@ -446,6 +446,26 @@ def stopping_time(
     )[0]
 
 
+@njit(inline="always", cache=True)
+def drag_stopping_time(drag, grain_size, rho_gas, rho_dust, sound_speed, dv2, gamma):
+    """:func:`stopping_time` with the constants of the law in one tuple ``drag`` (that of
+    :meth:`DragConstants.as_tuple`) and the grain size given apart (a grown size field)."""
+    law, _, grain_density, mean_free_path_column, drag_coefficient, fixed_stopping_time = drag
+    return stopping_time(
+        law,
+        grain_size,
+        grain_density,
+        rho_gas,
+        rho_dust,
+        sound_speed,
+        dv2,
+        gamma,
+        mean_free_path_column,
+        drag_coefficient,
+        fixed_stopping_time,
+    )
+
+
 # --------------------------------------------------------------------------------------------
 # Vectorised wrappers and the conversion of parameters
 # --------------------------------------------------------------------------------------------
@@ -629,6 +649,19 @@ class DragConstants:
             ),
             drag_coefficient=params.drag_coefficient,
             fixed_stopping_time=params.stopping_time,
+        )
+
+    def as_tuple(self) -> tuple:
+        """(law, grain_size, grain_density, mean_free_path_column, drag_coefficient,
+        fixed_stopping_time): the ``drag`` argument of the compiled formulas
+        (:func:`drag_stopping_time`)."""
+        return (
+            int(self.law),
+            float(self.grain_size),
+            float(self.grain_density),
+            float(self.mean_free_path_column),
+            float(self.drag_coefficient),
+            float(self.fixed_stopping_time),
         )
 
     def stopping_time(

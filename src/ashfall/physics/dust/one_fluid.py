@@ -49,11 +49,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from ashfall.config.spec import param
-from ashfall.physics.base import PhysicsModule
 from ashfall.physics.dust import _one_fluid_kernels as _kernels
 from ashfall.physics.dust._one_fluid_kernels import NO_DRAG
 from ashfall.physics.dust.drag import DragConstants
-from ashfall.physics.dust.params import DragParams
+from ashfall.physics.dust.params import DragParams, scheme_switch
+from ashfall.physics.dust.scheme import DustScheme
 from ashfall.registry import register_physics
 from ashfall.state.particles import FieldSpec
 
@@ -123,11 +123,7 @@ class OneFluidDustParams(DragParams):
         "test switch: zero the mixture's acceleration and du/dt so that positions, velocities "
         "and the total density stay fixed and only eps evolves (PL15's dust diffusion test)",
     )
-    active: bool = param(
-        True,
-        "false turns the module off (a setup that offers both dust schemes lists both "
-        "modules and switches off the one its method does not use)",
-    )
+    active: bool = scheme_switch()
 
 
 @dataclass(frozen=True)
@@ -160,7 +156,7 @@ def mixture_fields(state, dust_fraction, delta_v=None) -> None:
 
 
 @register_physics("dust_one_fluid")
-class OneFluidDust(PhysicsModule):
+class OneFluidDust(DustScheme):
     """One-fluid gas-dust mixture (Laibe & Price 2014a, MNRAS 440, 2136; 2014b, MNRAS 440,
     2147) and its terminal-velocity approximation (Price & Laibe 2015, MNRAS 451, 813).
 
@@ -224,7 +220,6 @@ class OneFluidDust(PhysicsModule):
     def prepare(self, state):
         if not self.params.active:
             return
-        d = self.drag
         _kernels.mixture_kernel(
             state.phase(),
             state.rho,
@@ -232,12 +227,7 @@ class OneFluidDust(PhysicsModule):
             state["dust_velocity_difference"],
             state["sound_speed"],
             state["pressure"],
-            d.law,
-            d.grain_size,
-            d.grain_density,
-            d.mean_free_path_column,
-            d.drag_coefficient,
-            d.fixed_stopping_time,
+            self.drag.as_tuple(),
             self.tva,
             # eps of the evaluated (predicted) state; the field dust_fraction keeps eps at
             # the start of the step for the conservative corrector
@@ -406,19 +396,11 @@ class OneFluidDust(PhysicsModule):
             "dust_thermal_correction": float(-np.sum(state.m * eps * state.u)),
         }
 
-    def policy(self):
-        return {self.name: int(self.params.active)}
+    def scheme_name(self):
+        return "One-fluid (Laibe & Price 2014)" if not self.tva else "TVA (Price & Laibe 2015)"
 
-    def scheme_attributes(self):
-        if not self.params.active:
-            return {}
-        p = self.params
-        name = "One-fluid (Laibe & Price 2014)" if not self.tva else "TVA (Price & Laibe 2015)"
-        return {
-            "Dust scheme": name,
-            "Dust drag law": p.law,
-            "Dust evolved variable": "s = sqrt(eps/(1-eps)) (Ballabio et al. 2018)",
-        }
+    def scheme_details(self):
+        return {"Dust evolved variable": "s = sqrt(eps/(1-eps)) (Ballabio et al. 2018)"}
 
 
 def _eps_of_s(s: np.ndarray) -> np.ndarray:

@@ -20,6 +20,15 @@ DRAG_LAWS = ("epstein_stokes", "epstein", "stokes", "constant_k", "constant_ts")
 H2_CROSS_SECTION_CGS = 2.367e-15
 
 
+def scheme_switch():
+    """The ``active`` parameter of a dust module that setups offering two schemes switch off."""
+    return param(
+        True,
+        "false turns the module off (a setup that offers both dust schemes lists both "
+        "modules and switches off the one its method does not use)",
+    )
+
+
 @dataclass(frozen=True)
 class DragParams:
     """Drag law and grain properties (docs/dust.md, sec. "Drag laws").

@@ -9,7 +9,6 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
@@ -133,13 +132,11 @@ def validation_rows(out_dir) -> list:
     list of tuple
         ``(problem, measured, threshold, passed, notes, png)`` per check.
     """
-    import matplotlib
+    from ashfall.physics.dust.validation import figure_dir, save_figure
 
-    matplotlib.use("Agg")
+    out_dir = figure_dir(out_dir)
     import matplotlib.pyplot as plt
 
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
     rows = []
     for stokes, law in (
         (1e-3, "epstein"),
@@ -179,7 +176,5 @@ def validation_rows(out_dir) -> list:
     ax.set_xlabel("orbits")
     ax.set_ylabel("height enclosing 68% of the mass [H]")
     ax.legend()
-    fig.tight_layout()
-    fig.savefig(out_dir / png, dpi=100)
-    plt.close(fig)
+    save_figure(fig, out_dir, png)
     return rows

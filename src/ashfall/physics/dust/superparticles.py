@@ -41,10 +41,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from ashfall.config.spec import param
-from ashfall.physics.base import PhysicsModule
 from ashfall.physics.dust import _superparticle_kernels as _kernels
 from ashfall.physics.dust.drag import DRAG_CONSTANT_K, DRAG_CONSTANT_TS, DragConstants
 from ashfall.physics.dust.params import DragParams
+from ashfall.physics.dust.scheme import DustScheme
 from ashfall.registry import register_physics
 from ashfall.state.particles import PARTICLE_TYPES, FieldSpec
 
@@ -131,7 +131,7 @@ class DragUpdateReport:
 
 
 @register_physics("dust_superparticles")
-class SuperparticleDust(PhysicsModule):
+class SuperparticleDust(DustScheme):
     """Dust super-particles with drag from the interpolated gas (docs/dust.md eqs. S1-S7).
 
     Owns ``grain_size``, ``grain_stopping_time``, ``gas_density_at_grain`` and
@@ -198,19 +198,12 @@ class SuperparticleDust(PhysicsModule):
         v_gas, a_gas = np.empty((n, 3)), np.empty((n, 3))
         _kernels.gas_at_grains_kernel(
             state.phase(),
-            state.x,
+            *self._geometry(state, nbrs, box),
             state.v,
-            state.m,
-            state.h,
             state.rho,
             state["sound_speed"],
             state["pressure"],
             np.zeros((n, 3)) if accel is None else accel,
-            nbrs.indptr,
-            nbrs.indices,
-            box.period_array(),
-            self.kernel.kid,
-            self.ndim,
             rho_gas,
             v_gas,
             cs,
@@ -221,7 +214,6 @@ class SuperparticleDust(PhysicsModule):
 
     def stopping_times(self, state, rho_gas, v_gas, cs, gamma):
         """t_d of every grain (eq. S2); inf for gas rows and grains without gas."""
-        d = self.drag
         out = np.empty(state.n)
         _kernels.stopping_time_kernel(
             state.phase(),
@@ -232,11 +224,7 @@ class SuperparticleDust(PhysicsModule):
             v_gas,
             cs,
             gamma,
-            d.law,
-            d.grain_density,
-            d.mean_free_path_column,
-            d.drag_coefficient,
-            d.fixed_stopping_time,
+            self.drag.as_tuple(),
             out,
         )
         return out
@@ -276,16 +264,9 @@ class SuperparticleDust(PhysicsModule):
         _kernels.explicit_rates_kernel(
             state.phase(),
             state.active_mask(),
-            state.x,
+            *self._geometry(state, nbrs, box),
             state.v,
-            state.m,
-            state.h,
             state.rho,
-            nbrs.indptr,
-            nbrs.indices,
-            box.period_array(),
-            self.kernel.kid,
-            self.ndim,
             rho_gas,
             v_gas,
             t_d,
@@ -393,16 +374,12 @@ class SuperparticleDust(PhysicsModule):
         )
 
     # --- snapshots ---------------------------------------------------------------------------
-    def policy(self):
-        return {self.name: int(self.params.active)}
+    def scheme_name(self):
+        return "Super-particles, gas interpolated with the gas smoothing lengths"
 
-    def scheme_attributes(self):
-        if not self.params.active:
-            return {}
+    def scheme_details(self):
         p = self.params
         return {
-            "Dust scheme": "Super-particles, gas interpolated with the gas smoothing lengths",
-            "Dust drag law": p.law,
             "Dust drag integrator": p.integrator,
             "Dust back-reaction": "on" if p.back_reaction else "off",
         }

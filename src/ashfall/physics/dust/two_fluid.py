@@ -30,11 +30,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from ashfall.config.spec import param
-from ashfall.physics.base import PhysicsModule
 from ashfall.physics.dust import _two_fluid_kernels as _kernels
 from ashfall.physics.dust.drag import DRAG_CONSTANT_K, DRAG_CONSTANT_TS, DragConstants
 from ashfall.physics.dust.formulas import drag_kernel_norm
-from ashfall.physics.dust.params import DragParams
+from ashfall.physics.dust.params import DragParams, scheme_switch
+from ashfall.physics.dust.scheme import DustScheme
 from ashfall.registry import register_physics
 from ashfall.state.particles import PARTICLE_TYPES, FieldSpec
 
@@ -85,11 +85,7 @@ class TwoFluidDustParams(DragParams):
     drag_factor: float = param(
         0.9, "explicit integrator: dt <= drag_factor * min t_s", lo=0.0, hi=2.0, lo_open=True
     )
-    active: bool = param(
-        True,
-        "false turns the module off (a setup that offers both dust schemes lists both "
-        "modules and switches off the one its method does not use)",
-    )
+    active: bool = scheme_switch()
 
 
 @dataclass(frozen=True)
@@ -113,7 +109,7 @@ class ImplicitDragReport:
 
 
 @register_physics("dust_two_fluid")
-class TwoFluidDust(PhysicsModule):
+class TwoFluidDust(DustScheme):
     """Two-fluid gas-dust drag (Laibe & Price 2012a, MNRAS 420, 2345; 2012b, MNRAS 420, 2365).
 
     Owns ``stopping_time`` (output: the shortest t_s over each particle's gas-dust pairs).
@@ -154,20 +150,6 @@ class TwoFluidDust(PhysicsModule):
             state.add_field(STOPPING_TIME, NO_DRAG)
 
     # --- the drag ----------------------------------------------------------------------------
-    def _drag_arguments(self):
-        d = self.drag
-        return (
-            self.kernel.kid,
-            self.ndim,
-            self.drag_norm,
-            d.law,
-            d.grain_size,
-            d.grain_density,
-            d.mean_free_path_column,
-            d.drag_coefficient,
-            d.fixed_stopping_time,
-        )
-
     def velocity_gradient(self, state, nbrs, box):
         """dv_i/dx_j of every particle over its own phase, shape (n, 9) (eq. T10)."""
         grad_v = np.zeros((state.n, 9))
@@ -189,21 +171,21 @@ class TwoFluidDust(PhysicsModule):
             )
         return grad_v
 
-    def _pair_arrays(self, state, nbrs, box, grad_v, reconstruct):
+    def _pair_state(self, state, box):
+        """The ``pair`` tuple of the compiled drag loops (see ``_two_fluid_kernels``)."""
         return (
             state.x,
             state.v,
-            grad_v,
-            reconstruct,
             state.m,
             state.rho,
             state.h,
             state["sound_speed"],
             state["pressure"],
-            nbrs.indptr,
-            nbrs.indices,
             box.period_array(),
-            *self._drag_arguments(),
+            self.kernel.kid,
+            self.ndim,
+            self.drag_norm,
+            *self.drag.as_tuple(),
         )
 
     def _prepare_pairs(self, state, nbrs, box, gradient=True):
@@ -213,18 +195,24 @@ class TwoFluidDust(PhysicsModule):
         Returns
         -------
         pair_arrays : tuple
+            (pair_indptr, pair_indices, grad_v, reconstruct, pair): the drag partners' CSR
+            list and the pair state, the leading arguments of the later drag loops.
         kernel_sum, stopping_time : ndarray (n,)
         """
         reconstruct = self.reconstruct and gradient
         grad_v = np.empty((state.n, 9)) if reconstruct else _NO_GRADIENT
-        pair_arrays = self._pair_arrays(state, nbrs, box, grad_v, reconstruct)
+        pair = self._pair_state(state, box)
         kernel_sum = np.empty(state.n)
         stopping_time = np.empty(state.n)
         pair_slots = np.empty_like(nbrs.indices)
         pair_count = np.empty(state.n, dtype=nbrs.indices.dtype)
         _kernels.gradient_and_kernel_sum_kernel(
             state.phase(),
-            *pair_arrays,
+            nbrs.indptr,
+            nbrs.indices,
+            grad_v,
+            reconstruct,
+            pair,
             state.omega,
             kernel_sum,
             stopping_time,
@@ -237,7 +225,7 @@ class TwoFluidDust(PhysicsModule):
         np.cumsum(pair_count, out=pair_indptr[1:])
         pair_indices = np.empty(int(pair_indptr[-1]), dtype=nbrs.indices.dtype)
         _kernels.compact_pairs(nbrs.indptr, pair_slots, pair_count, pair_indptr, pair_indices)
-        pair_arrays = pair_arrays[:9] + (pair_indptr, pair_indices) + pair_arrays[11:]
+        pair_arrays = (pair_indptr, pair_indices, grad_v, reconstruct, pair)
         if self.params.drag_normalisation == "kernel":
             kernel_sum[:] = 1.0
         else:
@@ -331,17 +319,12 @@ class TwoFluidDust(PhysicsModule):
         )
 
     # --- snapshots ---------------------------------------------------------------------------
-    def policy(self):
-        return {self.name: int(self.params.active)}
+    def scheme_name(self):
+        return "Two-fluid SPH (Laibe & Price 2012a,b)"
 
-    def scheme_attributes(self):
-        if not self.params.active:
-            return {}
-        p = self.params
+    def scheme_details(self):
         return {
-            "Dust scheme": "Two-fluid SPH (Laibe & Price 2012a,b)",
-            "Dust drag law": p.law,
-            "Dust drag integrator": p.integrator,
+            "Dust drag integrator": self.params.integrator,
             "Dust drag kernel": f"double hump q^2 f(q) of the {self.kernel.name} kernel",
         }
 

@@ -227,6 +227,26 @@ def dustyshock_errors(sim, window=0.4):
 # --------------------------------------------------------------------------------------------
 
 
+def figure_dir(out_dir) -> Path:
+    """``out_dir`` as a Path, created, with matplotlib on its file-only Agg backend: the
+    folder of the PNGs of ``make validate``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    return out_dir
+
+
+def save_figure(fig, out_dir, png):
+    """Lay out ``fig``, write it to ``out_dir / png`` at 100 dpi and close it."""
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(out_dir / png, dpi=100)
+    plt.close(fig)
+
+
 def validation_rows(out_dir) -> list:
     """The dust problems of validation.md sec. 4-5 at production resolution.
 
@@ -240,17 +260,13 @@ def validation_rows(out_dir) -> list:
     list of tuple
         ``(problem, measured, threshold, passed, notes, png)`` per check.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
+    out_dir = figure_dir(out_dir)
     import matplotlib.pyplot as plt
 
     from ashfall.config import resolve_config
     from ashfall.setups import dustywave
     from ashfall.simulation import Simulation
 
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
     rows = []
 
     # dustywave, two-fluid and one-fluid, 64 particles per wavelength, t = 2
@@ -290,9 +306,7 @@ def validation_rows(out_dir) -> list:
             ax.plot(ref["x"], ref["v_dust"] / p.amplitude, "k--", lw=1)
             ax.set_title(f"{method} K={K:g}")
     axes[0, 0].legend()
-    fig.tight_layout()
-    fig.savefig(out_dir / png, dpi=100)
-    plt.close(fig)
+    save_figure(fig, out_dir, png)
 
     # second-order convergence (two-fluid K = 1, 64 -> 128) and the 3D check (a face-centred
     # cubic slab, quintic kernel at h_fact 1.0)
@@ -390,9 +404,7 @@ def validation_rows(out_dir) -> list:
         ax.set_xlim(-0.5, 0.5)
         ax.set_title(f"dustyshock {method}")
     axes[0].legend()
-    fig.tight_layout()
-    fig.savefig(out_dir / png, dpi=100)
-    plt.close(fig)
+    save_figure(fig, out_dir, png)
     rows += _dustybox_rows(out_dir)
     rows += _diffusion_rows(out_dir)
     rows += _tva_rows(out_dir)
@@ -446,9 +458,7 @@ def _dustybox_rows(out_dir):
     ax.plot(t, dustybox.exact(p, t)["v_dust"], "k--", label="exact")
     ax.set_xlabel("t")
     ax.legend()
-    fig.tight_layout()
-    fig.savefig(out_dir / png, dpi=100)
-    plt.close(fig)
+    save_figure(fig, out_dir, png)
     return rows
 
 
@@ -504,9 +514,7 @@ def _diffusion_rows(out_dir):
     ax.set_xlabel("r")
     ax.set_ylabel("eps")
     ax.legend()
-    fig.tight_layout()
-    fig.savefig(out_dir / png, dpi=100)
-    plt.close(fig)
+    save_figure(fig, out_dir, png)
     return rows
 
 

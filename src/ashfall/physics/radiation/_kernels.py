@@ -353,21 +353,6 @@ def _pair_in_reach(x, a, b, period, phase, ha_inv, hb_inv, radius):
 
 
 @njit(parallel=True, cache=True)
-def pair_count_kernel(x, h_inv, phase, indptr, indices, period, kid, counts):
-    """Number of neighbour-list entries of each particle that enter the radiation sums (the
-    entries :func:`pair_cache_kernel` keeps; the same test, :func:`_pair_in_reach`)."""
-    radius = RADII[kid]
-    for a in prange(x.shape[0]):
-        count = 0
-        for k in range(indptr[a], indptr[a + 1]):
-            b = indices[k]
-            r, _, _, _ = _pair_in_reach(x, a, b, period, phase, h_inv[a], h_inv[b], radius)
-            if r > 0.0:
-                count += 1
-        counts[a] = count
-
-
-@njit(parallel=True, cache=True)
 def pair_cache_kernel(
     x,
     v,
@@ -384,24 +369,27 @@ def pair_cache_kernel(
     kid,
     ndim,
     want_dvdx,
-    cache_indptr,
+    cache_end,
     cache_b,
-    grad_coef,
+    grad_vec,
     geometry,
     grad_e,
     dvdx,
 ):
     """What the positions fix, per pair (a, b) that enters the radiation sums, for the implicit
     solver's sweeps (positions, h, rho and Omega do not change during the solve), and in the
-    same pass the gradients of the starting state, in a compact CSR list of the pairs that
-    enter the sums (``cache_indptr`` the prefix sum of :func:`pair_count_kernel`'s counts,
-    ``cache_b`` the neighbour; other phase, r = 0 and pairs outside both supports left out):
+    same pass the gradients of the starting state.
 
-    grad_coef = m_b dW/dr(r_ab, h_a) / (r_ab Omega_a rho_a), so that
-    grad E_a = sum grad_coef (x_a - x_b) (E_b - E_a) (docs/radiation.md eq. 7, as
-    :func:`gradient_kernel`; zero outside a's own support), geometry = g_ab of
+    The pairs of particle a go into the neighbour list's own slots, packed at the front of its
+    row: slots ``indptr[a]`` to ``cache_end[a]`` (other phase, r = 0 and pairs outside both
+    supports left out), ``cache_b`` the neighbour. One pass, no counting pass before it; the
+    rest of the row is not written. Per pair:
+
+    grad_vec = m_b dW/dr(r_ab, h_a) (x_a - x_b) / (r_ab Omega_a rho_a), so that
+    grad E_a = sum grad_vec (E_b - E_a) (docs/radiation.md eq. 7, as :func:`gradient_kernel`;
+    zero outside a's own support), geometry = g_ab of
     :func:`~ashfall.physics.radiation.formulas.pair_geometry` (eq. 8), and ``grad_e`` and,
-    if ``want_dvdx``, ``dvdx`` of every particle for energies ``xi``. 20 bytes per pair.
+    if ``want_dvdx``, ``dvdx`` of every particle for energies ``xi``. 36 bytes per pair.
     """
     n = x.shape[0]
     radius = RADII[kid]
@@ -423,7 +411,7 @@ def pair_cache_kernel(
         d20 = 0.0
         d21 = 0.0
         d22 = 0.0
-        slot = cache_indptr[a]
+        slot = indptr[a]
         for k in range(indptr[a], indptr[a + 1]):
             b = indices[k]
             r, dx, dy, dz = _pair_in_reach(x, a, b, period, phase, ha_inv, h_inv[b], radius)
@@ -439,13 +427,15 @@ def pair_cache_kernel(
             w_r = 0.0
             if qa < radius:
                 w_r = m[b] * f_a * norm_a
-            grad_coef[slot] = w_r
-            slot += 1
-            if w_r == 0.0:
-                continue
             cx = w_r * dx
             cy = w_r * dy
             cz = w_r * dz
+            grad_vec[slot, 0] = cx
+            grad_vec[slot, 1] = cy
+            grad_vec[slot, 2] = cz
+            slot += 1
+            if w_r == 0.0:
+                continue
             de = rho[b] * xi[b] - e_a
             gx += de * cx
             gy += de * cy
@@ -463,6 +453,7 @@ def pair_cache_kernel(
                 d20 += dvx * cz
                 d21 += dvy * cz
                 d22 += dvz * cz
+        cache_end[a] = slot
         grad_e[a, 0] = gx
         grad_e[a, 1] = gy
         grad_e[a, 2] = gz
@@ -479,50 +470,194 @@ def pair_cache_kernel(
 
 
 @njit(parallel=True, cache=True)
-def cached_gradient_kernel(x, rho, xi, period, cache_indptr, cache_b, grad_coef, mask, grad_e):
-    """grad E of masked particles from the cache of :func:`pair_cache_kernel`
-    (docs/radiation.md eq. 7): the same sum as :func:`gradient_kernel` without the kernel
+def explicit_pass_kernel(
+    x,
+    v,
+    m,
+    rho,
+    omega,
+    xi,
+    h_inv,
+    grad_norm,
+    phase,
+    indptr,
+    indices,
+    period,
+    kid,
+    ndim,
+    want_dvdx,
+    grad_e,
+    dvdx,
+    cache_end,
+    cache_b,
+    geometry,
+):
+    """:func:`gradient_kernel` for every particle (bit for bit its grad E and dv/dx) and, in
+    the same pass, the pair geometry g_ab of every pair that enters the sums, packed at the
+    front of each particle's row of the neighbour list as in :func:`pair_cache_kernel`
+    (``cache_b`` the neighbour, slots ``indptr[a]`` to ``cache_end[a]``; 12 bytes per slot),
+    so that the explicit rate (:func:`cached_rate_kernel`) needs no second pass of kernel
     evaluations."""
+    n = x.shape[0]
+    radius = RADII[kid]
+    for a in prange(n):
+        ha_inv = h_inv[a]
+        g_a = grad_norm[a]
+        rho_a = rho[a]
+        omega_a = omega[a]
+        e_a = rho_a * xi[a]
+        gx = 0.0
+        gy = 0.0
+        gz = 0.0
+        d00 = 0.0
+        d01 = 0.0
+        d02 = 0.0
+        d10 = 0.0
+        d11 = 0.0
+        d12 = 0.0
+        d20 = 0.0
+        d21 = 0.0
+        d22 = 0.0
+        slot = indptr[a]
+        for k in range(indptr[a], indptr[a + 1]):
+            b = indices[k]
+            r, dx, dy, dz = _pair_in_reach(x, a, b, period, phase, ha_inv, h_inv[b], radius)
+            if r < 0.0:
+                continue
+            q = r * ha_inv
+            _, dfa = kernel_shape(q, kid, ndim)
+            _, dfb = kernel_shape(r * h_inv[b], kid, ndim)
+            cache_b[slot] = b
+            geometry[slot] = pair_geometry(
+                m[b], rho_a, rho[b], g_a * dfa / r, grad_norm[b] * dfb / r, omega_a, omega[b]
+            )
+            slot += 1
+            if q >= radius:
+                continue
+            w_r = m[b] * g_a * dfa / r
+            de = rho[b] * xi[b] - e_a
+            gx += de * w_r * dx
+            gy += de * w_r * dy
+            gz += de * w_r * dz
+            if want_dvdx:
+                dvx = v[b, 0] - v[a, 0]
+                dvy = v[b, 1] - v[a, 1]
+                dvz = v[b, 2] - v[a, 2]
+                d00 += dvx * w_r * dx
+                d01 += dvy * w_r * dx
+                d02 += dvz * w_r * dx
+                d10 += dvx * w_r * dy
+                d11 += dvy * w_r * dy
+                d12 += dvz * w_r * dy
+                d20 += dvx * w_r * dz
+                d21 += dvy * w_r * dz
+                d22 += dvz * w_r * dz
+        cache_end[a] = slot
+        norm = 1.0 / (omega_a * rho_a)
+        grad_e[a, 0] = gx * norm
+        grad_e[a, 1] = gy * norm
+        grad_e[a, 2] = gz * norm
+        if want_dvdx:
+            dvdx[a, 0] = d00 * norm
+            dvdx[a, 1] = d01 * norm
+            dvdx[a, 2] = d02 * norm
+            dvdx[a, 3] = d10 * norm
+            dvdx[a, 4] = d11 * norm
+            dvdx[a, 5] = d12 * norm
+            dvdx[a, 6] = d20 * norm
+            dvdx[a, 7] = d21 * norm
+            dvdx[a, 8] = d22 * norm
+
+
+@njit(parallel=True, cache=True)
+def cached_rate_kernel(
+    rho, xi, diff_coef, work, cache_start, cache_end, cache_b, geometry, mask, dxidt
+):
+    """:func:`rate_kernel` from cached pair geometry (:func:`explicit_pass_kernel` or
+    :func:`pair_cache_kernel`), bit for bit: d xi_a/dt = sum_b w_ab (E_b - E_a) - xi_a W_a,
+    w_ab = 4 D_a D_b/(D_a + D_b) g_ab (docs/radiation.md eqs. 8, 10)."""
     for a in prange(rho.shape[0]):
         if mask[a] == 0:
             continue
         e_a = rho[a] * xi[a]
+        d_a = diff_coef[a]
+        total = 0.0
+        for k in range(cache_start[a], cache_end[a]):
+            b = cache_b[k]
+            w = harmonic_diffusion(d_a, diff_coef[b]) * geometry[k]
+            total += w * (rho[b] * xi[b] - e_a)
+        dxidt[a] = total - xi[a] * work[a]
+
+
+@njit(parallel=True, cache=True)
+def energy_density_kernel(rho, xi, out):
+    """E = rho xi of every particle (the gathered value of the gradient sweeps)."""
+    for a in prange(rho.shape[0]):
+        out[a] = rho[a] * xi[a]
+
+
+@njit(parallel=True, cache=True)
+def cached_gradient_kernel(energy, cache_start, cache_end, cache_b, grad_vec, mask, grad_e):
+    """grad E of masked particles from the cache of :func:`pair_cache_kernel`
+    (docs/radiation.md eq. 7), ``energy`` = rho xi: the same sum as :func:`gradient_kernel`
+    without the kernel evaluations, bit for bit the pass's own ``grad_e`` (a pair outside
+    a's support adds (E_b - E_a) * 0)."""
+    for a in prange(energy.shape[0]):
+        if mask[a] == 0:
+            continue
+        e_a = energy[a]
         gx = 0.0
         gy = 0.0
         gz = 0.0
-        for k in range(cache_indptr[a], cache_indptr[a + 1]):
-            w_r = grad_coef[k]
-            if w_r == 0.0:
-                continue
-            b = cache_b[k]
-            dx, dy, dz, _ = separation(x, a, b, period)
-            de = rho[b] * xi[b] - e_a
-            gx += de * (w_r * dx)
-            gy += de * (w_r * dy)
-            gz += de * (w_r * dz)
+        for k in range(cache_start[a], cache_end[a]):
+            de = energy[cache_b[k]] - e_a
+            gx += de * grad_vec[k, 0]
+            gy += de * grad_vec[k, 1]
+            gz += de * grad_vec[k, 2]
         grad_e[a, 0] = gx
         grad_e[a, 1] = gy
         grad_e[a, 2] = gz
 
 
 @njit(parallel=True, cache=True)
-def cached_sums_kernel(rho, xi, diff_coef, cache_indptr, cache_b, geometry, mask, sum_e, sum_w):
+def cached_sums_kernel(
+    rho,
+    xi,
+    diff_coef,
+    cache_start,
+    cache_end,
+    cache_b,
+    geometry,
+    want_row_sum,
+    mask,
+    sum_e,
+    sum_w,
+    row_sum,
+):
     """:func:`diffusion_sums_kernel` from the cached pair geometry of :func:`pair_cache_kernel`:
     w_ab = 4 D_a D_b/(D_a + D_b) g_ab (docs/radiation.md eqs. 8, 14), bit for bit the weight
-    that the explicit :func:`rate_kernel` uses."""
+    that the explicit :func:`rate_kernel` uses. With ``want_row_sum`` also
+    row_sum[a] = sum_b w_ab rho_b, the sum_e of xi = 1 (the Gershgorin bound of eq. 17) in the
+    same pass."""
     for a in prange(rho.shape[0]):
         if mask[a] == 0:
             continue
         d_a = diff_coef[a]
         se = 0.0
         sw = 0.0
-        for k in range(cache_indptr[a], cache_indptr[a + 1]):
+        s1 = 0.0
+        for k in range(cache_start[a], cache_end[a]):
             b = cache_b[k]
             w = harmonic_diffusion(d_a, diff_coef[b]) * geometry[k]
-            se += w * rho[b] * xi[b]
+            wr = w * rho[b]
+            se += wr * xi[b]
             sw += w
+            if want_row_sum:
+                s1 += wr
         sum_e[a] = se
         sum_w[a] = sw * rho[a]
+        if want_row_sum:
+            row_sum[a] = s1
 
 
 @njit(parallel=True, cache=True)
@@ -939,7 +1074,8 @@ def linear_system_kernel(
     rho,
     kappa_p,
     diff_coef,
-    cache_indptr,
+    cache_start,
+    cache_end,
     cache_b,
     geometry,
     cv,
@@ -965,8 +1101,8 @@ def linear_system_kernel(
     rhs = xi."""
     cv4 = cv * cv * cv * cv
     for a in prange(rho.shape[0]):
-        start = cache_indptr[a]
-        stop = cache_indptr[a + 1]
+        start = cache_start[a]
+        stop = cache_end[a]
         if active[a] == 0:
             for k in range(start, stop):
                 data[k] = 0.0
@@ -1011,12 +1147,12 @@ def gas_update_kernel(xi, u_old, rho, kappa_p, cv, a_rad, c, dt, active, u_out):
 
 
 @njit(parallel=True, cache=True)
-def cached_velocity_gradient_kernel(x, v, period, cache_indptr, cache_b, grad_coef, dvdx):
+def cached_velocity_gradient_kernel(v, cache_start, cache_end, cache_b, grad_vec, dvdx):
     """dv_j/dx_i of every particle from the cache of :func:`pair_cache_kernel`
     (docs/radiation.md eq. 7 for A = v), bit for bit the ``dvdx`` that pass computes, for
     velocities that changed since the cache was built (the kick between the derivatives and
     the implicit solve)."""
-    for a in prange(x.shape[0]):
+    for a in prange(v.shape[0]):
         d00 = 0.0
         d01 = 0.0
         d02 = 0.0
@@ -1026,18 +1162,17 @@ def cached_velocity_gradient_kernel(x, v, period, cache_indptr, cache_b, grad_co
         d20 = 0.0
         d21 = 0.0
         d22 = 0.0
-        for k in range(cache_indptr[a], cache_indptr[a + 1]):
-            w_r = grad_coef[k]
-            if w_r == 0.0:
-                continue
+        vax = v[a, 0]
+        vay = v[a, 1]
+        vaz = v[a, 2]
+        for k in range(cache_start[a], cache_end[a]):
             b = cache_b[k]
-            dx, dy, dz, _ = separation(x, a, b, period)
-            cx = w_r * dx
-            cy = w_r * dy
-            cz = w_r * dz
-            dvx = v[b, 0] - v[a, 0]
-            dvy = v[b, 1] - v[a, 1]
-            dvz = v[b, 2] - v[a, 2]
+            cx = grad_vec[k, 0]
+            cy = grad_vec[k, 1]
+            cz = grad_vec[k, 2]
+            dvx = v[b, 0] - vax
+            dvy = v[b, 1] - vay
+            dvz = v[b, 2] - vaz
             d00 += dvx * cx
             d01 += dvy * cx
             d02 += dvz * cx

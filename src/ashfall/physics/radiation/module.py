@@ -230,6 +230,9 @@ class Radiation(PhysicsModule):
         self.leapfrog = p.integrator == "explicit" and not p.subcycle
         self.last_solve = SolveReport("none")
         self._held_cache = None  # implicit: the pair cache built by compute_derivatives
+        # per-slot arrays kept from step to step: fresh ones of this size (hundreds of MB at
+        # 1e5 particles) cost more in page faults than the pass that fills them
+        self._buffers = {}
         self._sts_dt_exp = math.inf  # sts: explicit limit of the operator, set with the derivatives
 
     # --- fields -----------------------------------------------------------------------------
@@ -389,26 +392,43 @@ class Radiation(PhysicsModule):
             sum_w,
         )
 
-    def _pair_cache(self, state, nbrs, box, geo, xi, want_dvdx, grad_e, dvdx):
+    def _buffer(self, name, shape, dtype=np.float64):
+        """A work array kept on the module: the leading ``shape[0]`` rows of one allocated
+        with 5% spare rows, reused while it is large enough (the neighbour list's length
+        changes from step to step)."""
+        buf = self._buffers.get(name)
+        if (
+            buf is None
+            or buf.dtype != dtype
+            or buf.shape[1:] != shape[1:]
+            or buf.shape[0] < shape[0]
+        ):
+            self._buffers.pop(name, None)
+            buf = np.empty((shape[0] + shape[0] // 20 + 1, *shape[1:]), dtype=dtype)
+            self._buffers[name] = buf
+        return buf[: shape[0]]
+
+    def _pair_cache(self, state, nbrs, box, geo, xi, want_dvdx, grad_e, dvdx, reuse=False):
         """The implicit solver's per-pair cache (:func:`._kernels.pair_cache_kernel`): the
-        pairs that enter the sums, in a compact CSR list, with a gradient coefficient and the
-        pair geometry each (20 bytes per pair); fills grad_e (and dvdx if ``want_dvdx``) for
-        energies ``xi`` in the same pass. Returns (indptr, neighbour, grad_coef, geometry,
-        period)."""
+        pairs that enter the sums, packed at the front of each particle's row of the
+        neighbour list (slots ``indptr[a]`` to ``end[a]``), with the neighbour, the gradient
+        vector and the pair geometry each (36 bytes per slot), built in one pass; fills grad_e
+        (and dvdx if ``want_dvdx``) for energies ``xi`` in the same pass. With ``reuse`` the
+        arrays are the module's own, overwritten by the next such build. Returns (indptr,
+        end, neighbour, grad_vec, geometry)."""
         h_inv, grad_norm = geo
         n = state.n
-        period = box.period_array()
-        phase = state.phase()
-        counts = np.empty(n, dtype=np.int64)
-        _kernels.pair_count_kernel(
-            state.x, h_inv, phase, nbrs.indptr, nbrs.indices, period, self.kernel.kid, counts
-        )
-        cache_indptr = np.zeros(n + 1, dtype=np.int64)
-        np.cumsum(counts, out=cache_indptr[1:])
-        pairs = int(cache_indptr[-1])
-        cache_b = np.empty(pairs, dtype=np.int32)
-        grad_coef = np.empty(pairs)
-        geometry = np.empty(pairs)
+        slots = nbrs.indices.shape[0]
+        if reuse:
+            cache_end = self._buffer("cache_end", (n,), np.int64)
+            cache_b = self._buffer("cache_b", (slots,), np.int32)
+            grad_vec = self._buffer("grad_vec", (slots, 3))
+            geometry = self._buffer("geometry", (slots,))
+        else:
+            cache_end = np.empty(n, dtype=np.int64)
+            cache_b = np.empty(slots, dtype=np.int32)
+            grad_vec = np.empty((slots, 3))
+            geometry = np.empty(slots)
         _kernels.pair_cache_kernel(
             state.x,
             state.v,
@@ -418,32 +438,63 @@ class Radiation(PhysicsModule):
             xi,
             h_inv,
             grad_norm,
-            phase,
+            state.phase(),
             nbrs.indptr,
             nbrs.indices,
-            period,
+            box.period_array(),
             self.kernel.kid,
             self.ndim,
             want_dvdx,
-            cache_indptr,
+            cache_end,
             cache_b,
-            grad_coef,
+            grad_vec,
             geometry,
             grad_e,
             dvdx,
         )
-        return cache_indptr, cache_b, grad_coef, geometry, period
+        return nbrs.indptr, cache_end, cache_b, grad_vec, geometry
+
+    @staticmethod
+    def _cache_pairs(cache) -> int:
+        """Number of pairs in a pair cache."""
+        return int(np.sum(cache[1] - cache[0][:-1]))
+
+    @staticmethod
+    def _cache_csr(cache):
+        """The pair cache as a compact CSR pattern: (indptr, neighbour, keep), ``keep`` the
+        mask of the used slots (to compact per-slot values the same way)."""
+        indptr, cache_end, cache_b, _, _ = cache
+        row_len = np.diff(indptr)
+        keep = np.arange(cache_b.shape[0]) < np.repeat(cache_end, row_len)
+        compact = np.zeros(indptr.shape[0], dtype=np.int64)
+        np.cumsum(cache_end - indptr[:-1], out=compact[1:])
+        return compact, cache_b[keep], keep
 
     def _cached_gradients(self, state, cache, xi, mask, grad_e):
-        cache_indptr, cache_b, grad_coef, _, period = cache
+        cache_start, cache_end, cache_b, grad_vec, _ = cache
+        energy = np.empty(state.n)
+        _kernels.energy_density_kernel(state.rho, xi, energy)
         _kernels.cached_gradient_kernel(
-            state.x, state.rho, xi, period, cache_indptr, cache_b, grad_coef, mask, grad_e
+            energy, cache_start, cache_end, cache_b, grad_vec, mask, grad_e
         )
 
-    def _cached_sums(self, state, cache, xi, diff_coef, mask, sum_e, sum_w):
-        cache_indptr, cache_b, _, geometry, _ = cache
+    def _cached_sums(self, state, cache, xi, diff_coef, mask, sum_e, sum_w, row_sum=None):
+        """sum_e and sum_w of docs eq. 14 from the cache; with ``row_sum`` also
+        sum_b w_ab rho_b (the sum_e of xi = 1) in the same pass."""
+        cache_start, cache_end, cache_b, _, geometry = cache
         _kernels.cached_sums_kernel(
-            state.rho, xi, diff_coef, cache_indptr, cache_b, geometry, mask, sum_e, sum_w
+            state.rho,
+            xi,
+            diff_coef,
+            cache_start,
+            cache_end,
+            cache_b,
+            geometry,
+            row_sum is not None,
+            mask,
+            sum_e,
+            sum_w,
+            sum_e if row_sum is None else row_sum,
         )
 
     def _evaluate(self, state, nbrs, box, geo, xi, want_dvdx=None, dvdx=None):
@@ -465,6 +516,45 @@ class Radiation(PhysicsModule):
         work = np.zeros(n)
         self._limiter(state, xi, grad_e, dvdx, ones, diff_coef, work)
         return grad_e, dvdx, diff_coef, work
+
+    def _explicit_pass(self, state, nbrs, box, geo, xi, want_dvdx):
+        """:meth:`_evaluate` in one pass with the pair geometry of the rate
+        (:func:`._kernels.explicit_pass_kernel`, bit for bit the same gradients). Returns
+        (grad_e, dvdx, diff_coef, work, (indptr, end, neighbour, geometry))."""
+        h_inv, grad_norm = geo
+        n = state.n
+        slots = nbrs.indices.shape[0]
+        grad_e = np.zeros((n, 3))
+        dvdx = np.zeros((n, 9))
+        cache_end = self._buffer("cache_end", (n,), np.int64)
+        cache_b = self._buffer("cache_b", (slots,), np.int32)
+        geometry = self._buffer("geometry", (slots,))
+        _kernels.explicit_pass_kernel(
+            state.x,
+            state.v,
+            state.m,
+            state.rho,
+            state.omega,
+            xi,
+            h_inv,
+            grad_norm,
+            state.phase(),
+            nbrs.indptr,
+            nbrs.indices,
+            box.period_array(),
+            self.kernel.kid,
+            self.ndim,
+            want_dvdx,
+            grad_e,
+            dvdx,
+            cache_end,
+            cache_b,
+            geometry,
+        )
+        diff_coef = np.empty(n)
+        work = np.zeros(n)
+        self._limiter(state, xi, grad_e, dvdx, np.ones(n, dtype=np.uint8), diff_coef, work)
+        return grad_e, dvdx, diff_coef, work, (nbrs.indptr, cache_end, cache_b, geometry)
 
     def _exchange(self, state, dt, active):
         """Gas-radiation exchange alone over dt, per particle by backward Euler
@@ -531,7 +621,7 @@ class Radiation(PhysicsModule):
             n = state.n
             grad_e = np.zeros((n, 3))
             dvdx = np.zeros((n, 9))
-            cache = self._pair_cache(state, nbrs, box, geo, xi, False, grad_e, dvdx)
+            cache = self._pair_cache(state, nbrs, box, geo, xi, False, grad_e, dvdx, reuse=True)
             diff_coef = np.empty(n)
             work = np.zeros(n)
             self._limiter(state, xi, grad_e, dvdx, np.ones(n, dtype=np.uint8), diff_coef, work)
@@ -542,7 +632,12 @@ class Radiation(PhysicsModule):
             # the work term enters here only when the leapfrog evolves xi; the operator-split
             # integrators evaluate it themselves, so the force alone needs no velocity gradient
             want_dvdx = self.leapfrog and self.params.radiation_pressure
-            grad_e, dvdx, diff_coef, work = self._evaluate(state, nbrs, box, geo, xi, want_dvdx)
+            if self.leapfrog:
+                grad_e, dvdx, diff_coef, work, rate_cache = self._explicit_pass(
+                    state, nbrs, box, geo, xi, want_dvdx
+                )
+            else:
+                grad_e, dvdx, diff_coef, work = self._evaluate(state, nbrs, box, geo, xi, want_dvdx)
         active = self._active(state)
         if self.params.radiation_pressure:
             _kernels.force_kernel(state.rho, state["flux_limiter"], grad_e, active, derivs.a)
@@ -554,7 +649,19 @@ class Radiation(PhysicsModule):
             self._sts_dt_exp = self._sts_explicit_limit(state, nbrs, box, geo, diff_coef, work)
         if self.leapfrog:
             rate = np.zeros(state.n)
-            self._rate(state, nbrs, box, geo, xi, diff_coef, work, active, rate)
+            cache_start, cache_end, cache_b, geometry = rate_cache
+            _kernels.cached_rate_kernel(
+                state.rho,
+                xi,
+                diff_coef,
+                work,
+                cache_start,
+                cache_end,
+                cache_b,
+                geometry,
+                active,
+                rate,
+            )
             derivs.rate(RADIATION_ENERGY.name, (state.n,))[:] += rate
 
     def timestep(self, state, derivs):
@@ -778,39 +885,53 @@ class Radiation(PhysicsModule):
                 self._cached_gradients(state, cache, xi_it, ones, grad_e)
             if p.radiation_pressure:
                 _kernels.cached_velocity_gradient_kernel(
-                    state.x, state.v, cache[4], cache[0], cache[1], cache[2], dvdx
+                    state.v, cache[0], cache[1], cache[2], cache[3], dvdx
                 )
         else:
             cache = self._pair_cache(
-                state, nbrs, box, geo, xi_it, p.radiation_pressure, grad_e, dvdx
+                state, nbrs, box, geo, xi_it, p.radiation_pressure, grad_e, dvdx, reuse=True
             )
         updated = []
         converged = False
         iterations = 0
         max_residual = 0.0
         unconverged = np.zeros(n, dtype=np.uint8)
-        accel = _ChebyshevControl(
-            self._jacobi_radius(state, nbrs, cache, xi_it, grad_e, dvdx, dt)
-            if p.chebyshev and p.solver == "jacobi"
-            else 0.0,
-            n,
-            (
-                u_old,
-                state.rho,
-                state["planck_opacity"],
-                self.cv,
-                self.a_rad,
-                self.c,
-                dt,
-                p.exchange,
-            ),
-        )
+        want_radius = p.chebyshev and p.solver == "jacobi"
+        row_sum = np.zeros(n) if want_radius else None
+        accel = None
         for iterations in range(1, p.max_iterations + 1):
             self._opacities(state, u_it)
             if iterations > 1:
                 self._cached_gradients(state, cache, xi_it, mask_grad, grad_e)
             self._limiter(state, xi_it, grad_e, dvdx, mask_grad, diff_coef, work)
-            self._cached_sums(state, cache, xi_it, diff_coef, mask_sum, sum_e, sum_w)
+            self._cached_sums(
+                state,
+                cache,
+                xi_it,
+                diff_coef,
+                mask_sum,
+                sum_e,
+                sum_w,
+                row_sum if iterations == 1 else None,
+            )
+            if accel is None:
+                # the first sweep's D are those of the start of the step (every particle,
+                # the iterate being the old state): the Gershgorin bound of eq. 17 comes
+                # from its sums
+                accel = _ChebyshevControl(
+                    self._jacobi_radius(row_sum, sum_w, dt, active) if want_radius else 0.0,
+                    n,
+                    (
+                        u_old,
+                        state.rho,
+                        state["planck_opacity"],
+                        self.cv,
+                        self.a_rad,
+                        self.c,
+                        dt,
+                        p.exchange,
+                    ),
+                )
             self._residual(
                 state,
                 xi_old,
@@ -943,7 +1064,7 @@ class Radiation(PhysicsModule):
 
         p = self.params
         n = state.n
-        cache_indptr, cache_b, _, geometry, _ = cache
+        cache_start, cache_end, cache_b, _, geometry = cache
         data = np.empty(cache_b.shape[0])
         diag = np.empty(n)
         rhs = np.empty(n)
@@ -957,7 +1078,8 @@ class Radiation(PhysicsModule):
             state.rho,
             state["planck_opacity"],
             diff_coef,
-            cache_indptr,
+            cache_start,
+            cache_end,
             cache_b,
             geometry,
             self.cv,
@@ -971,7 +1093,8 @@ class Radiation(PhysicsModule):
             rhs,
         )
         # duplicate (a, b) entries (periodic images) are summed, as the sums of eq. 14 do
-        matrix = csr_matrix((data, cache_b, cache_indptr), shape=(n, n)) + diags(diag)
+        csr_indptr, csr_b, keep = self._cache_csr(cache)
+        matrix = csr_matrix((data[keep], csr_b, csr_indptr), shape=(n, n)) + diags(diag)
         xi_next[:] = np.maximum(spsolve(matrix.tocsc(), rhs), 0.0)
         u_next[:] = u_it
         if p.exchange:
@@ -988,21 +1111,14 @@ class Radiation(PhysicsModule):
                 u_next,
             )
 
-    def _jacobi_radius(self, state, nbrs, cache, xi, grad_e, dvdx, dt) -> float:
+    @staticmethod
+    def _jacobi_radius(row_sum, sum_w, dt, active) -> float:
         """Upper bound of the spectral radius of the Jacobi iteration for the diffusion
-        operator at the start of the step (Gershgorin; docs/radiation.md eq. 17)."""
-        n = state.n
-        active = self._active(state)
-        diff_coef = np.empty(n)
-        work = np.zeros(n)
-        ones = np.ones(n, dtype=np.uint8)
-        self._opacities(state)
-        self._limiter(state, xi, grad_e, dvdx, ones, diff_coef, work)
-        sum_one = np.zeros(n)
-        sum_w = np.zeros(n)
-        self._cached_sums(state, cache, np.ones(n), diff_coef, active, sum_one, sum_w)
+        operator at the start of the step (Gershgorin; docs/radiation.md eq. 17), from the
+        first sweep's sums: ``row_sum`` = sum_b w_ab rho_b, ``sum_w`` = rho_a sum_b w_ab."""
+        n = row_sum.shape[0]
         out = np.zeros(n)
-        _kernels.jacobi_radius_kernel(sum_one, sum_w, dt, active, out)
+        _kernels.jacobi_radius_kernel(row_sum, sum_w, dt, active, out)
         return float(min(out.max(), 1.0)) if n else 0.0
 
     def _residual(

@@ -263,9 +263,6 @@ def shock_plateau(opacity, nx, tmax, **params):
         while sim.time < sim.tmax * (1.0 - 1e-12):
             dt = min(sim.dt, sim.tmax - sim.time)
             sim.step(dt)
-            if p.inflow:
-                radiative_shock.advance_inflow(sim.state, dt)
-                sim.compute_derivatives()
             sim.dt = sim.timestep()
             iterations.append(rad.last_solve.iterations)
     wall = time.perf_counter() - t0
@@ -556,7 +553,7 @@ def _rows_front(out, thresholds):
 
 
 def _rows_shock(
-    out, thresholds, nx=100, opacities=(40.0, 4.0, 0.4, 0.04, 4e-3, 4e-4), max_iterations=3000
+    out, thresholds, nx=100, opacities=(40.0, 4.0, 0.4, 0.04, 4e-3, 4e-4, 4e-5), max_iterations=3000
 ):
     plt = _plt()
     rows = []
