@@ -132,6 +132,11 @@ def bench(nx: int, nsteps: int) -> dict:
         iterations.append(rad_implicit.last_solve.iterations)
     for name, values in times.items():
         out[f"{name}_step_s"] = statistics.median(values)
+    # the ratio of each round (the three steps taken back to back), to show the spread
+    for name in ("explicit", "implicit"):
+        out[f"{name}_over_hydro_per_round"] = [
+            round(t / th, 3) for t, th in zip(times[name], times["hydro"], strict=True)
+        ]
     out["explicit_over_hydro"] = out["explicit_step_s"] / out["hydro_step_s"]
     out["implicit_over_hydro"] = out["implicit_step_s"] / out["hydro_step_s"]
     out["implicit_iterations"] = iterations
