@@ -229,12 +229,15 @@ def _uncommitted() -> str:
 def _run_problem(name: str, out: Path) -> dict:
     """Run one problem and keep its rows, with when, where and from which code they came, in
     ``OUT/rows/NAME.json`` (so that re-running some problems keeps the others' rows)."""
+    # when and from which code it started (a long run may outlive a commit)
+    started = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M")
+    revision = git_revision()[:12] + _uncommitted()
     t0 = time.perf_counter()
     rows = PROBLEMS[name](out)
     record = {
         "problem": name,
-        "generated_utc": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M"),
-        "git_revision": git_revision()[:12] + _uncommitted(),
+        "generated_utc": started,
+        "git_revision": revision,
         "seconds": round(time.perf_counter() - t0),
         "cpus": os.cpu_count(),
         "rows": [
@@ -277,7 +280,7 @@ def write_report(out: Path) -> list[dict]:
             "",
             f"## {record['problem']}",
             "",
-            f"Run {record['generated_utc']} UTC at commit {record['git_revision']}, "
+            f"Started {record['generated_utc']} UTC at commit {record['git_revision']}, "
             f"{record['seconds']} s on {record['cpus']} CPUs.",
             "",
             "| problem | measured | threshold | pass | notes | plot |",
