@@ -840,6 +840,97 @@ def timestep_kernel(h, diff_coef, courant, active, out):
 
 
 @njit(cache=True)
+def _explicit_rate(
+    x,
+    v,
+    m,
+    rho,
+    omega,
+    xi,
+    h_inv,
+    grad_norm,
+    phase,
+    indptr,
+    indices,
+    period,
+    kid,
+    ndim,
+    want_work,
+    use_limiter,
+    c,
+    kappa_r,
+    active,
+    ones,
+    grad_e,
+    dvdx,
+    lam,
+    edd,
+    diff_coef,
+    work,
+    flux,
+    rate,
+):
+    """One evaluation of the explicit dxi/dt (diffusion and work terms, docs/radiation.md eqs.
+    8, 10) at fixed positions: grad E, the limiter and D, then the rate; a stage of the Heun
+    substeps of :func:`subcycle_driver`."""
+    gradient_kernel(
+        x,
+        v,
+        m,
+        rho,
+        omega,
+        xi,
+        h_inv,
+        grad_norm,
+        phase,
+        indptr,
+        indices,
+        period,
+        kid,
+        ndim,
+        False,
+        ones,
+        grad_e,
+        dvdx,
+    )
+    limiter_kernel(
+        rho,
+        xi,
+        kappa_r,
+        grad_e,
+        dvdx,
+        use_limiter,
+        want_work,
+        c,
+        ones,
+        lam,
+        edd,
+        diff_coef,
+        work,
+        flux,
+    )
+    rate_kernel(
+        x,
+        m,
+        rho,
+        omega,
+        xi,
+        diff_coef,
+        work,
+        h_inv,
+        grad_norm,
+        phase,
+        indptr,
+        indices,
+        period,
+        kid,
+        ndim,
+        active,
+        rate,
+    )
+
+
+@njit(cache=True)
 def subcycle_driver(
     x,
     v,
@@ -917,7 +1008,7 @@ def subcycle_driver(
     done = 0.0
     substeps = 0
     while done < dt * (1.0 - 1e-14):
-        gradient_kernel(
+        _explicit_rate(
             x,
             v,
             m,
@@ -932,52 +1023,27 @@ def subcycle_driver(
             period,
             kid,
             ndim,
-            False,
-            ones,
-            grad_e,
-            dvdx,
-        )
-        limiter_kernel(
-            rho,
-            xi,
-            kappa_r,
-            grad_e,
-            dvdx,
-            use_limiter,
             want_work,
+            use_limiter,
             c,
+            kappa_r,
+            active,
             ones,
+            grad_e,
+            dvdx,
             lam,
             edd,
             diff_coef,
             work,
             flux,
+            rate0,
         )
         timestep_kernel(h, diff_coef, zeta, active, steps)
         tau = min(steps.min(), dt - done)
-        rate_kernel(
-            x,
-            m,
-            rho,
-            omega,
-            xi,
-            diff_coef,
-            work,
-            h_inv,
-            grad_norm,
-            phase,
-            indptr,
-            indices,
-            period,
-            kid,
-            ndim,
-            active,
-            rate0,
-        )
         for a in range(n):
             xi_start[a] = xi[a]
             xi[a] += tau * rate0[a]
-        gradient_kernel(
+        _explicit_rate(
             x,
             v,
             m,
@@ -992,44 +1058,19 @@ def subcycle_driver(
             period,
             kid,
             ndim,
-            False,
-            ones,
-            grad_e,
-            dvdx,
-        )
-        limiter_kernel(
-            rho,
-            xi,
-            kappa_r,
-            grad_e,
-            dvdx,
-            use_limiter,
             want_work,
+            use_limiter,
             c,
+            kappa_r,
+            active,
             ones,
+            grad_e,
+            dvdx,
             lam,
             edd,
             diff_coef,
             work,
             flux,
-        )
-        rate_kernel(
-            x,
-            m,
-            rho,
-            omega,
-            xi,
-            diff_coef,
-            work,
-            h_inv,
-            grad_norm,
-            phase,
-            indptr,
-            indices,
-            period,
-            kid,
-            ndim,
-            active,
             rate1,
         )
         for a in range(n):
