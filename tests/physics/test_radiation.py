@@ -48,6 +48,9 @@ DECAY_TOL_IMPLICIT = 5e-3
 IMPLICIT_DT_FACTOR = 100.0
 #: §2.8 (Phantom 1e-15): the implicit solver's fluxes equal the explicit ones, same state.
 FLUX_MATCH_TOL = 1e-14
+# the one-pass kernels against the neighbour-list ones, relative to the largest entry: the
+# same sums with each pair term's factors grouped otherwise (measured: 5e-16)
+ROUND_OFF = 1e-14
 #: §2.3: L2 error of xi at k^2 D t = 1 falls at least this much when the spacing halves.
 CONVERGENCE_RATIO = 3.5
 #: §2.4: L1 error of xi / xi0 at t = 2 t0 (asked at 32 particles per unit length; see the test).
@@ -601,8 +604,9 @@ def test_gamma_must_match_hydro():
 # --- cached pair factors: the same numbers as the neighbour-list kernels --------------------
 def test_explicit_pass_matches_the_two_pass_kernels(rng):
     """The explicit integrator's one pass (gradients and the pair geometry together, then the
-    rate from the cached geometry) gives bit for bit the gradients and d xi/dt of the
-    neighbour-list kernels (gradient pass, then a rate pass evaluating the kernel again)."""
+    rate from the cached geometry) gives the gradients and d xi/dt of the neighbour-list
+    kernels (gradient pass, then a rate pass evaluating the kernel again) to round-off: the
+    one pass groups the factors of each pair term otherwise and may fuse multiply-adds."""
     sim = _sim("radiation_diffusion", nx=48, exchange="on")
     rad = _radiation(sim)
     s = sim.state
@@ -620,15 +624,16 @@ def test_explicit_pass_matches_the_two_pass_kernels(rng):
     rate = np.zeros(s.n)
     _kernels.cached_rate_kernel(s.rho, xi, d, work, start, end, b, geometry, active, rate)
     assert np.any(work != 0.0)
-    for got, ref in ((grad_e, ref_grad), (dvdx, ref_dvdx), (d, ref_d), (work, ref_work)):
-        assert np.array_equal(got, ref)
-    assert np.array_equal(rate, ref_rate)
+    pairs = (grad_e, ref_grad), (dvdx, ref_dvdx), (d, ref_d), (work, ref_work), (rate, ref_rate)
+    for got, ref in pairs:
+        # relative to the largest entry: sums of ~60 terms each rounded once more or less
+        assert np.abs(got - ref).max() <= ROUND_OFF * np.abs(ref).max()
 
 
 def test_pair_cache_matches_the_neighbour_kernels(rng):
     """The implicit solver's pair cache, built in one pass into the neighbour list's slots:
     its sweeps give bit for bit the gradients of the pass that built it, and the diffusion
-    sums of the neighbour-list kernel; the row sum of eq. 17 comes with the sums; the
+    sums of the neighbour-list kernel to round-off; the row sum of eq. 17 comes with the sums; the
     module's kept arrays are reused for a shorter list."""
     sim = _perturbed_box(rng)
     rad = _radiation(sim)
@@ -654,8 +659,8 @@ def test_pair_cache_matches_the_neighbour_kernels(rng):
     rad._sums(s, sim.nbrs, sim.box, geo, np.ones(n), d, active, ref_one, ref_w1)
     sum_e, sum_w, row_sum = np.zeros(n), np.zeros(n), np.zeros(n)
     rad._cached_sums(s, cache, xi, d, active, sum_e, sum_w, row_sum)
-    assert np.array_equal(sum_e, ref_e) and np.array_equal(sum_w, ref_w)
-    assert np.array_equal(row_sum, ref_one) and np.array_equal(sum_w, ref_w1)
+    for got, ref in ((sum_e, ref_e), (sum_w, ref_w), (row_sum, ref_one), (sum_w, ref_w1)):
+        assert np.abs(got - ref).max() <= ROUND_OFF * np.abs(ref).max()
     # the kept arrays serve a shorter list as views of its length
     kept = rad._buffers["grad_vec"]
     view = rad._buffer("grad_vec", (grad_vec.shape[0] - 7, 3))

@@ -24,6 +24,7 @@ from numba import njit
 from numpy.polynomial import Chebyshev, Polynomial
 
 from ashfall.kernels import KERNEL_IDS, Kernel, kernel_shape
+from ashfall.kernels._shapes import shape_derivative
 
 NAMES = ["cubic", "quintic", "wendland2", "wendland4", "wendland6"]
 DIMS = [1, 2, 3]
@@ -319,6 +320,29 @@ def test_compiled_shape_matches_python_call():
         f_ref, df_ref = kern.shape(q)
         np.testing.assert_array_equal(f, f_ref)
         np.testing.assert_array_equal(df, df_ref)
+
+
+def test_branch_free_derivative_matches_kernel_shape():
+    """shape_derivative (the truncated-power form for pair loops) is kernel_shape's df/dq to
+    round-off on both sides of every piece's edge and outside the support."""
+
+    @njit
+    def loop(q, kid, ndim):
+        df = np.empty_like(q)
+        df_ref = np.empty_like(q)
+        for i in range(q.size):
+            df[i] = shape_derivative(q[i], kid, ndim)
+            df_ref[i] = kernel_shape(q[i], kid, ndim)[1]
+        return df, df_ref
+
+    edges = np.array([1.0, 2.0, 3.0])
+    q = np.sort(np.concatenate([np.linspace(0.0, 3.5, 701), edges - 1e-12, edges + 1e-12]))
+    for name, ndim in CASES:
+        kern = Kernel(name, ndim)
+        df, df_ref = loop(q, kern.kid, ndim)
+        scale = np.abs(df_ref).max()
+        np.testing.assert_allclose(df, df_ref, rtol=0.0, atol=1e-14 * scale)
+        assert np.all(df[q >= kern.radius] == 0.0)
 
 
 def test_kernel_metadata_and_validation():

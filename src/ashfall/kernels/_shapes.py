@@ -85,6 +85,48 @@ def kernel_shape(q, kid, ndim):
     return f, 0.5 * df
 
 
+@njit(inline="always", cache=True)
+def shape_derivative(q, kid, ndim):
+    """df/dq of :func:`kernel_shape` (zero outside the support) without a branch on q.
+
+    Each piece of the B-splines is written with a truncated power (t)_+ = max(t, 0)
+    (Monaghan & Lattanzio 1985; Price et al. 2018, eqs. 17 and 19: f = sum_k c_k (k - q)_+^p),
+    and the Wendland functions carry the factor (1 - q/2)_+^p, so one expression holds on the
+    whole range of q. In a pair loop the branch on q, taken one way or the other about as
+    often, is mispredicted; this form lets the compiler select instead. Equal to the df/dq of
+    :func:`kernel_shape` to round-off.
+    """
+    if kid == CUBIC:
+        t2 = max(2.0 - q, 0.0)
+        t1 = max(1.0 - q, 0.0)
+        return -0.75 * t2 * t2 + 3.0 * t1 * t1
+    elif kid == QUINTIC:
+        t3 = max(3.0 - q, 0.0)
+        t2 = max(2.0 - q, 0.0)
+        t1 = max(1.0 - q, 0.0)
+        t3 *= t3
+        t2 *= t2
+        t1 *= t1
+        return -5.0 * t3 * t3 + 30.0 * t2 * t2 - 75.0 * t1 * t1
+    r = 0.5 * q
+    s = max(1.0 - r, 0.0)
+    if ndim == 1:
+        if kid == WENDLAND2:
+            return -6.0 * r * s * s
+        elif kid == WENDLAND4:
+            s4 = s * s * s * s
+            return -7.0 * r * s4 * (1.0 + 4.0 * r)
+        s6 = s * s * s * s * s * s
+        return -3.0 * r * s6 * (3.0 + 18.0 * r + 35.0 * r * r)
+    if kid == WENDLAND2:
+        return -10.0 * r * s * s * s
+    elif kid == WENDLAND4:
+        s5 = s * s * s * s * s
+        return -(28.0 / 3.0) * r * s5 * (1.0 + 5.0 * r)
+    s7 = s * s * s * s * s * s * s
+    return -11.0 * r * s7 * (1.0 + 7.0 * r + 16.0 * r * r)
+
+
 #: Normalisation C_d of each kernel, rows indexed by kernel id, columns by ndim - 1,
 #: for W = C_d f(q) / h^d. Wendland values are Dehnen & Aly's sigma divided by 2^d
 #: because their support radius is 2h here.

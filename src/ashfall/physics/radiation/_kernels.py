@@ -11,14 +11,13 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from ashfall.kernels._shapes import NORMS, RADII, kernel_shape
-from ashfall.neighbours._periodic import separation
+from ashfall.kernels._shapes import NORMS, RADII, kernel_shape, shape_derivative
+from ashfall.neighbours._periodic import min_image, separation
 from ashfall.physics.radiation.formulas import (
     eddington_contraction,
     exchange_rate,
     gas_energy_implicit,
     harmonic_diffusion,
-    pair_geometry,
     pair_weight,
     radiation_timestep,
     solve_local_implicit,
@@ -354,33 +353,66 @@ def diffusion_sums_kernel(
         sum_w[a] = sw * rho_a
 
 
-@njit(inline="always", cache=True)
-def _pair_in_reach(x, a, b, period, phase, ha_inv, hb_inv, radius):
-    """(r, dx, dy, dz) if pair (a, b) enters the radiation sums (same phase, r > 0, inside
-    either support), else r = -1."""
-    if phase[b] != phase[a]:
-        return -1.0, 0.0, 0.0, 0.0
-    dx, dy, dz, r2 = separation(x, a, b, period)
-    if r2 == 0.0:
-        return -1.0, 0.0, 0.0, 0.0
-    r = math.sqrt(r2)
-    if r * ha_inv >= radius and r * hb_inv >= radius:
-        return -1.0, 0.0, 0.0, 0.0
-    return r, dx, dy, dz
+#: Columns of the per-particle rows that the one-pass kernels (:func:`explicit_pass_kernel`,
+#: :func:`pair_cache_kernel`) gather from: a neighbour's inputs in one or two cache lines
+#: instead of one line in each of eight arrays. Built by :func:`pair_inputs_kernel`.
+IN_H_INV, IN_GRAD_OMEGA, IN_RHO_INV, IN_ENERGY, IN_MASS, IN_V = 3, 4, 5, 6, 7, 8
+PAIR_INPUT_COLUMNS = 11
 
 
 @njit(parallel=True, cache=True)
+def pair_inputs_kernel(x, v, m, rho, omega, xi, h_inv, grad_norm, out):
+    """Per particle, in one row: x (3), 1/h, C_d/(h^(d+1) Omega), 1/rho, E = rho xi, m, v (3)."""
+    for a in prange(x.shape[0]):
+        out[a, 0] = x[a, 0]
+        out[a, 1] = x[a, 1]
+        out[a, 2] = x[a, 2]
+        out[a, IN_H_INV] = h_inv[a]
+        out[a, IN_GRAD_OMEGA] = grad_norm[a] / omega[a]
+        out[a, IN_RHO_INV] = 1.0 / rho[a]
+        out[a, IN_ENERGY] = rho[a] * xi[a]
+        out[a, IN_MASS] = m[a]
+        out[a, IN_V] = v[a, 0]
+        out[a, IN_V + 1] = v[a, 1]
+        out[a, IN_V + 2] = v[a, 2]
+
+
+@njit(inline="always", cache=True)
+def _pair_terms(inputs, a, b, period, kid, ndim, radius):
+    """What the positions fix for the pair (a, b), from :func:`pair_inputs_kernel`'s rows,
+    without a branch on the distance: (in_reach, dx, dy, dz, w_a, geometry) with
+    in_reach = 1 inside either support (0 outside, or for coincident particles, where the
+    other terms are 0), dx = x_a - x_b (minimum image), w_a = m_b C_a df_a/(h_a^(d+1) Omega_a r)
+    so that m_b grad_a W_ab(h_a) / Omega_a = w_a (dx, dy, dz), zero outside a's support, and
+    geometry the g_ab of :func:`~ashfall.physics.radiation.formulas.pair_geometry`
+    (docs/radiation.md eq. 8) in the grouping -1/2 m_b (1/r) (1/rho_a 1/rho_b) (C_a df_a /
+    Omega_a + C_b df_b / Omega_b), equal to it to round-off."""
+    dx = min_image(inputs[a, 0] - inputs[b, 0], period[0])
+    dy = min_image(inputs[a, 1] - inputs[b, 1], period[1])
+    dz = min_image(inputs[a, 2] - inputs[b, 2], period[2])
+    r2 = dx * dx + dy * dy + dz * dz
+    if r2 == 0.0:
+        return 0, 0.0, 0.0, 0.0, 0.0, 0.0
+    r = math.sqrt(r2)
+    r_inv = 1.0 / r
+    qa = r * inputs[a, IN_H_INV]
+    qb = r * inputs[b, IN_H_INV]
+    in_reach = 1 if (qa < radius or qb < radius) else 0
+    term_a = inputs[a, IN_GRAD_OMEGA] * shape_derivative(qa, kid, ndim)
+    term_b = inputs[b, IN_GRAD_OMEGA] * shape_derivative(qb, kid, ndim)
+    m_b = inputs[b, IN_MASS]
+    geometry = (
+        -0.5 * m_b * r_inv * (inputs[a, IN_RHO_INV] * inputs[b, IN_RHO_INV]) * (term_a + term_b)
+    )
+    return in_reach, dx, dy, dz, m_b * term_a * r_inv, geometry
+
+
+@njit(parallel=True, cache=True, fastmath={"contract"})
 def pair_cache_kernel(
-    x,
-    v,
-    m,
-    rho,
-    omega,
-    xi,
-    h_inv,
-    grad_norm,
+    inputs,
     phase,
     indptr,
+    same_end,
     indices,
     period,
     kid,
@@ -399,23 +431,25 @@ def pair_cache_kernel(
 
     The pairs of particle a go into the neighbour list's own slots, packed at the front of its
     row: slots ``indptr[a]`` to ``cache_end[a]`` (other phase, r = 0 and pairs outside both
-    supports left out), ``cache_b`` the neighbour. One pass, no counting pass before it; the
-    rest of the row is not written. Per pair:
+    supports left out), ``cache_b`` the neighbour. One pass, no counting pass before it;
+    beyond ``cache_end[a]`` the row holds at most one rejected pair and is never read. Reads
+    the rows of :func:`pair_inputs_kernel`. Per pair:
 
     grad_vec = m_b dW/dr(r_ab, h_a) (x_a - x_b) / (r_ab Omega_a rho_a), so that
     grad E_a = sum grad_vec (E_b - E_a) (docs/radiation.md eq. 7, as :func:`gradient_kernel`;
     zero outside a's own support), geometry = g_ab of
-    :func:`~ashfall.physics.radiation.formulas.pair_geometry` (eq. 8), and ``grad_e`` and,
+    :func:`~ashfall.physics.radiation.formulas.pair_geometry` (eq. 8) (both to round-off, as
+    :func:`explicit_pass_kernel` takes them), and ``grad_e`` and,
     if ``want_dvdx``, ``dvdx`` of every particle for energies ``xi``. 36 bytes per pair.
     """
-    n = x.shape[0]
+    n = inputs.shape[0]
     radius = RADII[kid]
     for a in prange(n):
-        ha_inv = h_inv[a]
-        rho_a = rho[a]
-        omega_a = omega[a]
-        norm_a = 1.0 / (omega_a * rho_a)
-        e_a = rho_a * xi[a]
+        norm_a = inputs[a, IN_RHO_INV]
+        e_a = inputs[a, IN_ENERGY]
+        vxa = inputs[a, IN_V]
+        vya = inputs[a, IN_V + 1]
+        vza = inputs[a, IN_V + 2]
         gx = 0.0
         gy = 0.0
         gz = 0.0
@@ -429,38 +463,29 @@ def pair_cache_kernel(
         d21 = 0.0
         d22 = 0.0
         slot = indptr[a]
-        for k in range(indptr[a], indptr[a + 1]):
+        for k in range(indptr[a], same_end[a]):
             b = indices[k]
-            r, dx, dy, dz = _pair_in_reach(x, a, b, period, phase, ha_inv, h_inv[b], radius)
-            if r < 0.0:
+            if phase[b] != phase[a]:
                 continue
-            qa = r * ha_inv
-            _, dfa = kernel_shape(qa, kid, ndim)
-            _, dfb = kernel_shape(r * h_inv[b], kid, ndim)
-            f_a = grad_norm[a] * dfa / r
-            f_b = grad_norm[b] * dfb / r
-            cache_b[slot] = b
-            geometry[slot] = pair_geometry(m[b], rho_a, rho[b], f_a, f_b, omega_a, omega[b])
-            w_r = 0.0
-            if qa < radius:
-                w_r = m[b] * f_a * norm_a
+            in_reach, dx, dy, dz, w_r, g = _pair_terms(inputs, a, b, period, kid, ndim, radius)
+            w_r *= norm_a
             cx = w_r * dx
             cy = w_r * dy
             cz = w_r * dz
+            cache_b[slot] = b
+            geometry[slot] = g
             grad_vec[slot, 0] = cx
             grad_vec[slot, 1] = cy
             grad_vec[slot, 2] = cz
-            slot += 1
-            if w_r == 0.0:
-                continue
-            de = rho[b] * xi[b] - e_a
+            slot += in_reach
+            de = inputs[b, IN_ENERGY] - e_a
             gx += de * cx
             gy += de * cy
             gz += de * cz
             if want_dvdx:
-                dvx = v[b, 0] - v[a, 0]
-                dvy = v[b, 1] - v[a, 1]
-                dvz = v[b, 2] - v[a, 2]
+                dvx = inputs[b, IN_V] - vxa
+                dvy = inputs[b, IN_V + 1] - vya
+                dvz = inputs[b, IN_V + 2] - vza
                 d00 += dvx * cx
                 d01 += dvy * cx
                 d02 += dvz * cx
@@ -475,29 +500,15 @@ def pair_cache_kernel(
         grad_e[a, 1] = gy
         grad_e[a, 2] = gz
         if want_dvdx:
-            dvdx[a, 0] = d00
-            dvdx[a, 1] = d01
-            dvdx[a, 2] = d02
-            dvdx[a, 3] = d10
-            dvdx[a, 4] = d11
-            dvdx[a, 5] = d12
-            dvdx[a, 6] = d20
-            dvdx[a, 7] = d21
-            dvdx[a, 8] = d22
+            _store_velocity_gradient(dvdx, a, 1.0, d00, d01, d02, d10, d11, d12, d20, d21, d22)
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, fastmath={"contract"})
 def explicit_pass_kernel(
-    x,
-    v,
-    m,
-    rho,
-    omega,
-    xi,
-    h_inv,
-    grad_norm,
+    inputs,
     phase,
     indptr,
+    same_end,
     indices,
     period,
     kid,
@@ -509,20 +520,21 @@ def explicit_pass_kernel(
     cache_b,
     geometry,
 ):
-    """:func:`gradient_kernel` for every particle (bit for bit its grad E and dv/dx) and, in
+    """:func:`gradient_kernel` for every particle (its grad E and dv/dx, to round-off) and, in
     the same pass, the pair geometry g_ab of every pair that enters the sums, packed at the
     front of each particle's row of the neighbour list as in :func:`pair_cache_kernel`
     (``cache_b`` the neighbour, slots ``indptr[a]`` to ``cache_end[a]``; 12 bytes per slot),
     so that the explicit rate (:func:`cached_rate_kernel`) needs no second pass of kernel
-    evaluations."""
-    n = x.shape[0]
+    evaluations. Reads the rows of :func:`pair_inputs_kernel`; the pairs are taken without a
+    branch on their distance (:func:`_pair_terms`: a pair outside both supports adds zero and
+    its slot is overwritten by the next), and multiply-adds may be fused."""
+    n = inputs.shape[0]
     radius = RADII[kid]
     for a in prange(n):
-        ha_inv = h_inv[a]
-        g_a = grad_norm[a]
-        rho_a = rho[a]
-        omega_a = omega[a]
-        e_a = rho_a * xi[a]
+        e_a = inputs[a, IN_ENERGY]
+        vxa = inputs[a, IN_V]
+        vya = inputs[a, IN_V + 1]
+        vza = inputs[a, IN_V + 2]
         gx = 0.0
         gy = 0.0
         gz = 0.0
@@ -536,32 +548,34 @@ def explicit_pass_kernel(
         d21 = 0.0
         d22 = 0.0
         slot = indptr[a]
-        for k in range(indptr[a], indptr[a + 1]):
+        for k in range(indptr[a], same_end[a]):
             b = indices[k]
-            r, dx, dy, dz = _pair_in_reach(x, a, b, period, phase, ha_inv, h_inv[b], radius)
-            if r < 0.0:
+            if phase[b] != phase[a]:
                 continue
-            q = r * ha_inv
-            _, dfa = kernel_shape(q, kid, ndim)
-            _, dfb = kernel_shape(r * h_inv[b], kid, ndim)
+            in_reach, dx, dy, dz, w_r, g = _pair_terms(inputs, a, b, period, kid, ndim, radius)
             cache_b[slot] = b
-            geometry[slot] = pair_geometry(
-                m[b], rho_a, rho[b], g_a * dfa / r, grad_norm[b] * dfb / r, omega_a, omega[b]
-            )
-            slot += 1
-            if q >= radius:
-                continue
-            w_r = m[b] * g_a * dfa / r
-            de = rho[b] * xi[b] - e_a
+            geometry[slot] = g
+            slot += in_reach
+            de = inputs[b, IN_ENERGY] - e_a
             gx += de * w_r * dx
             gy += de * w_r * dy
             gz += de * w_r * dz
             if want_dvdx:
-                d00, d01, d02, d10, d11, d12, d20, d21, d22 = _add_velocity_gradient(
-                    v, a, b, w_r, dx, dy, dz, d00, d01, d02, d10, d11, d12, d20, d21, d22
-                )
+                dvx = inputs[b, IN_V] - vxa
+                dvy = inputs[b, IN_V + 1] - vya
+                dvz = inputs[b, IN_V + 2] - vza
+                d00 += dvx * w_r * dx
+                d01 += dvy * w_r * dx
+                d02 += dvz * w_r * dx
+                d10 += dvx * w_r * dy
+                d11 += dvy * w_r * dy
+                d12 += dvz * w_r * dy
+                d20 += dvx * w_r * dz
+                d21 += dvy * w_r * dz
+                d22 += dvz * w_r * dz
         cache_end[a] = slot
-        norm = 1.0 / (omega_a * rho_a)
+        # 1/(Omega_a rho_a) of eq. 7 (C_a / h_a^(d+1) is in w_r's inputs row, see _pair_terms)
+        norm = inputs[a, IN_RHO_INV]
         grad_e[a, 0] = gx * norm
         grad_e[a, 1] = gy * norm
         grad_e[a, 2] = gz * norm
@@ -574,7 +588,8 @@ def cached_rate_kernel(
     rho, xi, diff_coef, work, cache_start, cache_end, cache_b, geometry, mask, dxidt
 ):
     """:func:`rate_kernel` from cached pair geometry (:func:`explicit_pass_kernel` or
-    :func:`pair_cache_kernel`), bit for bit: d xi_a/dt = sum_b w_ab (E_b - E_a) - xi_a W_a,
+    :func:`pair_cache_kernel`; the geometry equal to rate_kernel's to round-off):
+    d xi_a/dt = sum_b w_ab (E_b - E_a) - xi_a W_a,
     w_ab = 4 D_a D_b/(D_a + D_b) g_ab (docs/radiation.md eqs. 8, 10)."""
     for a in prange(rho.shape[0]):
         if mask[a] == 0:
@@ -596,12 +611,12 @@ def energy_density_kernel(rho, xi, out):
         out[a] = rho[a] * xi[a]
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, fastmath={"contract"})
 def cached_gradient_kernel(energy, cache_start, cache_end, cache_b, grad_vec, mask, grad_e):
     """grad E of masked particles from the cache of :func:`pair_cache_kernel`
     (docs/radiation.md eq. 7), ``energy`` = rho xi: the same sum as :func:`gradient_kernel`
     without the kernel evaluations, bit for bit the pass's own ``grad_e`` (a pair outside
-    a's support adds (E_b - E_a) * 0)."""
+    a's support adds (E_b - E_a) * 0; multiply-adds fused as there)."""
     for a in prange(energy.shape[0]):
         if mask[a] == 0:
             continue
@@ -636,9 +651,9 @@ def cached_sums_kernel(
 ):
     """:func:`diffusion_sums_kernel` from the cached pair geometry of :func:`pair_cache_kernel`:
     w_ab = 4 D_a D_b/(D_a + D_b) g_ab (docs/radiation.md eqs. 8, 14), bit for bit the weight
-    that the explicit :func:`rate_kernel` uses. With ``want_row_sum`` also
-    row_sum[a] = sum_b w_ab rho_b, the sum_e of xi = 1 (the Gershgorin bound of eq. 17) in the
-    same pass."""
+    that :func:`cached_rate_kernel` uses (and that of :func:`rate_kernel` to round-off). With
+    ``want_row_sum`` also row_sum[a] = sum_b w_ab rho_b, the sum_e of xi = 1 (the Gershgorin
+    bound of eq. 17) in the same pass."""
     for a in prange(rho.shape[0]):
         if mask[a] == 0:
             continue
@@ -1187,10 +1202,11 @@ def gas_update_kernel(xi, u_old, rho, kappa_p, cv, a_rad, c, dt, active, u_out):
         u_out[a] = gas_energy_implicit(xi[a], beta, u_old[a], a_rad / (cv4 * rho[a]))
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, fastmath={"contract"})
 def cached_velocity_gradient_kernel(v, cache_start, cache_end, cache_b, grad_vec, dvdx):
     """dv_j/dx_i of every particle from the cache of :func:`pair_cache_kernel`
-    (docs/radiation.md eq. 7 for A = v), bit for bit the ``dvdx`` that pass computes, for
+    (docs/radiation.md eq. 7 for A = v), bit for bit the ``dvdx`` that pass computes
+    (multiply-adds fused as there), for
     velocities that changed since the cache was built (the kick between the derivatives and
     the implicit solve)."""
     for a in prange(v.shape[0]):

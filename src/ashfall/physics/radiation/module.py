@@ -415,6 +415,16 @@ class Radiation(PhysicsModule):
             self._buffers[name] = buf
         return buf[: shape[0]]
 
+    def _pair_inputs(self, state, geo, xi):
+        """The per-particle rows that the one-pass kernels gather from
+        (:func:`._kernels.pair_inputs_kernel`), in a kept array."""
+        h_inv, grad_norm = geo
+        inputs = self._buffer("pair_inputs", (state.n, _kernels.PAIR_INPUT_COLUMNS))
+        _kernels.pair_inputs_kernel(
+            state.x, state.v, state.m, state.rho, state.omega, xi, h_inv, grad_norm, inputs
+        )
+        return inputs
+
     def _pair_cache(self, state, nbrs, box, geo, xi, want_dvdx, grad_e, dvdx, reuse=False):
         """The implicit solver's per-pair cache (:func:`._kernels.pair_cache_kernel`): the
         pairs that enter the sums, packed at the front of each particle's row of the
@@ -423,7 +433,6 @@ class Radiation(PhysicsModule):
         (and dvdx if ``want_dvdx``) for energies ``xi`` in the same pass. With ``reuse`` the
         arrays are the module's own, overwritten by the next such build. Returns (indptr,
         end, neighbour, grad_vec, geometry)."""
-        h_inv, grad_norm = geo
         n = state.n
         slots = nbrs.indices.shape[0]
         if reuse:
@@ -437,16 +446,10 @@ class Radiation(PhysicsModule):
             grad_vec = np.empty((slots, 3))
             geometry = np.empty(slots)
         _kernels.pair_cache_kernel(
-            state.x,
-            state.v,
-            state.m,
-            state.rho,
-            state.omega,
-            xi,
-            h_inv,
-            grad_norm,
+            self._pair_inputs(state, geo, xi),
             state.phase(),
             nbrs.indptr,
+            nbrs.same_end,
             nbrs.indices,
             box.period_array(),
             self.kernel.kid,
@@ -526,9 +529,8 @@ class Radiation(PhysicsModule):
 
     def _explicit_pass(self, state, nbrs, box, geo, xi, want_dvdx):
         """:meth:`_evaluate` in one pass with the pair geometry of the rate
-        (:func:`._kernels.explicit_pass_kernel`, bit for bit the same gradients). Returns
+        (:func:`._kernels.explicit_pass_kernel`, the same gradients to round-off). Returns
         (grad_e, dvdx, diff_coef, work, (indptr, end, neighbour, geometry))."""
-        h_inv, grad_norm = geo
         n = state.n
         slots = nbrs.indices.shape[0]
         grad_e = np.zeros((n, 3))
@@ -537,16 +539,10 @@ class Radiation(PhysicsModule):
         cache_b = self._buffer("cache_b", (slots,), np.int32)
         geometry = self._buffer("geometry", (slots,))
         _kernels.explicit_pass_kernel(
-            state.x,
-            state.v,
-            state.m,
-            state.rho,
-            state.omega,
-            xi,
-            h_inv,
-            grad_norm,
+            self._pair_inputs(state, geo, xi),
             state.phase(),
             nbrs.indptr,
+            nbrs.same_end,
             nbrs.indices,
             box.period_array(),
             self.kernel.kid,
