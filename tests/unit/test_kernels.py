@@ -24,7 +24,7 @@ from numba import njit
 from numpy.polynomial import Chebyshev, Polynomial
 
 from ashfall.kernels import KERNEL_IDS, Kernel, kernel_shape
-from ashfall.kernels._shapes import shape_derivative
+from ashfall.kernels._shapes import shape_derivative, shape_value
 
 NAMES = ["cubic", "quintic", "wendland2", "wendland4", "wendland6"]
 DIMS = [1, 2, 3]
@@ -322,27 +322,28 @@ def test_compiled_shape_matches_python_call():
         np.testing.assert_array_equal(df, df_ref)
 
 
-def test_branch_free_derivative_matches_kernel_shape():
-    """shape_derivative (the truncated-power form for pair loops) is kernel_shape's df/dq to
-    round-off on both sides of every piece's edge and outside the support."""
+def test_branch_free_shapes_match_kernel_shape():
+    """shape_value and shape_derivative (the truncated-power forms for pair loops) are
+    kernel_shape's f and df/dq to round-off on both sides of every piece's edge, and zero
+    outside the support."""
 
     @njit
     def loop(q, kid, ndim):
-        df = np.empty_like(q)
-        df_ref = np.empty_like(q)
+        out = np.empty((q.size, 4))
         for i in range(q.size):
-            df[i] = shape_derivative(q[i], kid, ndim)
-            df_ref[i] = kernel_shape(q[i], kid, ndim)[1]
-        return df, df_ref
+            out[i, 0] = shape_value(q[i], kid, ndim)
+            out[i, 1] = shape_derivative(q[i], kid, ndim)
+            out[i, 2], out[i, 3] = kernel_shape(q[i], kid, ndim)
+        return out
 
     edges = np.array([1.0, 2.0, 3.0])
     q = np.sort(np.concatenate([np.linspace(0.0, 3.5, 701), edges - 1e-12, edges + 1e-12]))
     for name, ndim in CASES:
         kern = Kernel(name, ndim)
-        df, df_ref = loop(q, kern.kid, ndim)
-        scale = np.abs(df_ref).max()
-        np.testing.assert_allclose(df, df_ref, rtol=0.0, atol=1e-14 * scale)
-        assert np.all(df[q >= kern.radius] == 0.0)
+        out = loop(q, kern.kid, ndim)
+        for got, ref in ((out[:, 0], out[:, 2]), (out[:, 1], out[:, 3])):
+            np.testing.assert_allclose(got, ref, rtol=0.0, atol=1e-14 * np.abs(ref).max())
+            assert np.all(got[q >= kern.radius] == 0.0)
 
 
 def test_kernel_metadata_and_validation():

@@ -86,6 +86,39 @@ def kernel_shape(q, kid, ndim):
 
 
 @njit(inline="always", cache=True)
+def shape_value(q, kid, ndim):
+    """f(q) of :func:`kernel_shape` (zero outside the support) without a branch on q, in the
+    truncated powers of :func:`shape_derivative`; equal to it to round-off."""
+    if kid == CUBIC:
+        t2 = max(2.0 - q, 0.0)
+        t1 = max(1.0 - q, 0.0)
+        return 0.25 * t2 * t2 * t2 - t1 * t1 * t1
+    elif kid == QUINTIC:
+        t3 = max(3.0 - q, 0.0)
+        t2 = max(2.0 - q, 0.0)
+        t1 = max(1.0 - q, 0.0)
+        s3 = t3 * t3
+        s2 = t2 * t2
+        s1 = t1 * t1
+        return s3 * s3 * t3 - 6.0 * s2 * s2 * t2 + 15.0 * s1 * s1 * t1
+    r = 0.5 * q
+    s = max(1.0 - r, 0.0)
+    if ndim == 1:
+        if kid == WENDLAND2:
+            return s * s * s * (1.0 + 3.0 * r)
+        elif kid == WENDLAND4:
+            return s * s * s * s * s * (1.0 + 5.0 * r + 8.0 * r * r)
+        s6 = s * s * s * s * s * s
+        return s6 * s * (1.0 + 7.0 * r + 19.0 * r * r + 21.0 * r * r * r)
+    if kid == WENDLAND2:
+        return s * s * s * s * (1.0 + 4.0 * r)
+    elif kid == WENDLAND4:
+        return s * s * s * s * s * s * (1.0 + 6.0 * r + 35.0 / 3.0 * r * r)
+    s7 = s * s * s * s * s * s * s
+    return s7 * s * (1.0 + 8.0 * r + 25.0 * r * r + 32.0 * r * r * r)
+
+
+@njit(inline="always", cache=True)
 def shape_derivative(q, kid, ndim):
     """df/dq of :func:`kernel_shape` (zero outside the support) without a branch on q.
 

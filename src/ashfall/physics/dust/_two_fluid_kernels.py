@@ -7,8 +7,10 @@ drag kernel D(r_ab, h_gas) and the pair forces are equal and opposite (Laibe & P
 MNRAS 420, 2345). Boundary particles are gas (``phase`` 0); sinks (phase 2) feel no drag.
 Equation numbers are those of docs/dust.md.
 
-The drag loops take the pair state as one flat tuple ``pair`` = (x, v, m, rho, h,
-sound_speed, pressure, period, kid, ndim, drag_norm, *drag), ``drag`` the six numbers of
+The drag loops take the pair state as one flat tuple ``pair`` = (inputs, period, kid, ndim,
+drag_norm, *drag), ``inputs`` the per-particle rows of :func:`pair_inputs_kernel` (a
+neighbour's state in one or two cache lines instead of one line in each of seven arrays),
+``drag`` the six numbers of
 :meth:`~ashfall.physics.dust.drag.DragConstants.as_tuple` (flat: numba's parallel loops take
 no nested tuple); every pair term is computed by the one inlined :func:`_pair`. Each parallel
 loop unpacks ``pair`` before its ``prange`` and hands the arrays to the inlined pair functions
@@ -26,8 +28,8 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from ashfall.kernels._shapes import NORMS, RADII, kernel_shape
-from ashfall.neighbours._periodic import separation
+from ashfall.kernels._shapes import NORMS, RADII, kernel_shape, shape_derivative
+from ashfall.neighbours._periodic import min_image, separation
 from ashfall.physics.dust.formulas import (
     drag_kernel_shape,
     limited_slope,
@@ -38,6 +40,33 @@ from ashfall.physics.dust.formulas import (
 )
 
 GAS, DUST = 0, 1
+
+#: Columns of :func:`pair_inputs_kernel`'s rows: x (0-2), v (3-5), then these.
+IN_V, IN_MASS, IN_RHO, IN_H_INV, IN_SOUND_SPEED, IN_PRESSURE = 3, 6, 7, 8, 9, 10
+PAIR_INPUT_COLUMNS = 11
+
+
+@njit(parallel=True, cache=True)
+def pair_inputs_kernel(x, v, m, rho, h, sound_speed, pressure, out):
+    """Per particle, in one row: x (3), v (3), m, rho, 1/h, c_s, P."""
+    for a in prange(x.shape[0]):
+        for i in range(3):
+            out[a, i] = x[a, i]
+            out[a, IN_V + i] = v[a, i]
+        out[a, IN_MASS] = m[a]
+        out[a, IN_RHO] = rho[a]
+        out[a, IN_H_INV] = 1.0 / h[a]
+        out[a, IN_SOUND_SPEED] = sound_speed[a]
+        out[a, IN_PRESSURE] = pressure[a]
+
+
+@njit(inline="always", cache=True)
+def _separation(inputs, a, b, period):
+    """dx_ab = x_a - x_b (minimum image) and |dx_ab|^2 from the rows of ``inputs``."""
+    dx = min_image(inputs[a, 0] - inputs[b, 0], period[0])
+    dy = min_image(inputs[a, 1] - inputs[b, 1], period[1])
+    dz = min_image(inputs[a, 2] - inputs[b, 2], period[2])
+    return dx, dy, dz, dx * dx + dy * dy + dz * dz
 
 
 @njit(inline="always", cache=True)
@@ -91,9 +120,7 @@ def velocity_gradient_kernel(
 
 
 @njit(inline="always", cache=True)
-def _row_strain(
-    strain, a, start, end, phase, indices, x, v, m, h, period, kid, ndim, reach2, grad_norm
-):
+def _row_strain(strain, a, start, end, phase, indices, inputs, period, kid, ndim, grad_norm):
     """The symmetric part of (dv_i/dx_j)_a (Price 2012, eq. 31; eq. T10), summed over the
     neighbours of a's own phase in indices[start:end], into strain[a] = (g_xx, g_yy, g_zz,
     g_xy + g_yx, g_xz + g_zx, g_yz + g_zy): all that the reconstruction's slopes
@@ -101,30 +128,31 @@ def _row_strain(
     numbers instead of nine.
 
     Each term of g_ij is -(m_b/(Omega_a rho_a)) (v_a - v_b)_i dW_ab(h_a)/dx_j, with
-    grad_norm = C_norm / (h_a^(ndim+1) Omega_a rho_a); nothing outside the kernel
-    (r^2 >= reach2) or for coincident particles. The sums stay in registers and are written
+    grad_norm = C_norm / (h_a^(ndim+1) Omega_a rho_a); zero outside the kernel (the
+    derivative without a branch on q, :func:`~ashfall.kernels._shapes.shape_derivative`) and
+    nothing for coincident particles. The sums stay in registers and are written
     once: added to the array pair by pair, each waited for the previous pair's store (the
     pass ran 1.3 times slower).
     """
     s0 = s1 = s2 = s3 = s4 = s5 = 0.0
     phase_a = phase[a]
-    ha_inv = 1.0 / h[a]
-    vax = v[a, 0]
-    vay = v[a, 1]
-    vaz = v[a, 2]
+    ha_inv = inputs[a, IN_H_INV]
+    vax = inputs[a, IN_V]
+    vay = inputs[a, IN_V + 1]
+    vaz = inputs[a, IN_V + 2]
     for k in range(start, end):
         b = np.int64(indices[k])
         if phase[b] != phase_a:
             continue
-        dx, dy, dz, r2 = separation(x, a, b, period)
-        if r2 == 0.0 or r2 >= reach2:
+        dx, dy, dz, r2 = _separation(inputs, a, b, period)
+        if r2 == 0.0:
             continue
-        r = math.sqrt(r2)
-        _, df = kernel_shape(r * ha_inv, kid, ndim)
-        f = -m[b] * grad_norm * df / r
-        fx = f * (vax - v[b, 0])
-        fy = f * (vay - v[b, 1])
-        fz = f * (vaz - v[b, 2])
+        r_inv = 1.0 / math.sqrt(r2)
+        df = shape_derivative(r2 * r_inv * ha_inv, kid, ndim)
+        f = -inputs[b, IN_MASS] * grad_norm * df * r_inv
+        fx = f * (vax - inputs[b, IN_V])
+        fy = f * (vay - inputs[b, IN_V + 1])
+        fz = f * (vaz - inputs[b, IN_V + 2])
         s0 += fx * dx
         s1 += fy * dy
         s2 += fz * dz
@@ -140,28 +168,28 @@ def _row_strain(
 
 
 @njit(inline="always", cache=True)
-def _pair(a, b, gas, dust, strain, reconstruct, x, v, m, rho, h, c_s, p, period, consts):
+def _pair(a, b, gas, dust, strain, reconstruct, inputs, period, consts):
     """Geometry, stopping time and drag weight of the gas-dust pair (gas, dust) seen from
     row a with neighbour b (one of them is ``gas``, the other ``dust``).
 
     Returns the unit vector r_hat_ab, v_ab . r_hat_ab, its reconstruction at the pair's
     midpoint (eq. T10; equal to it without ``reconstruct``), t_s, the weight
     w = m_b D(r_ab, h_gas) / (t_s (rho_gas + rho_dust)) and the volume term
-    (m_b/rho_b) D(r_ab, h_gas) of the kernel sum S_a (eq. T3); w = 0 outside the kernel.
+    (m_b/rho_b) D(r_ab, h_gas) of the kernel sum S_a (eq. T3); w and the volume term are 0
+    outside the kernel (where t_s, still computed, is not a drag pair's).
     The arguments after ``reconstruct`` are the items of the ``pair`` tuple (module
     docstring), its numbers in ``consts`` = (kid, ndim, drag_norm, *drag).
     """
     kid, ndim, c_d = consts[0], consts[1], consts[2]
     drag = consts[3:]
-    dx, dy, dz, r2 = separation(x, a, b, period)
-    h_gas = h[gas]
-    reach = RADII[kid] * h_gas
-    # most list entries lie beyond the kernel (the list's skin, the other phase's h): reject
-    # them on r^2 before the square root
-    if r2 == 0.0 or r2 >= reach * reach:
+    dx, dy, dz, r2 = _separation(inputs, a, b, period)
+    h_inv = inputs[gas, IN_H_INV]
+    # a pair beyond the kernel gets D = 0 and so w = 0 from the shape itself: a test on r
+    # here, taken one way or the other for a quarter of the list's entries (its skin, the
+    # other phase's h), would be mispredicted
+    if r2 == 0.0:
         return 0.0, 0.0, 0.0, 0.0, 0.0, math.inf, 0.0, 0.0
     r = math.sqrt(r2)
-    h_inv = 1.0 / h_gas
     q = r * h_inv
     h_inv_d = h_inv
     if ndim >= 2:
@@ -173,18 +201,21 @@ def _pair(a, b, gas, dust, strain, reconstruct, x, v, m, rho, h, c_s, p, period,
     rx = dx * r_inv
     ry = dy * r_inv
     rz = dz * r_inv
-    dvx = v[a, 0] - v[b, 0]
-    dvy = v[a, 1] - v[b, 1]
-    dvz = v[a, 2] - v[b, 2]
+    dvx = inputs[a, IN_V] - inputs[b, IN_V]
+    dvy = inputs[a, IN_V + 1] - inputs[b, IN_V + 1]
+    dvz = inputs[a, IN_V + 2] - inputs[b, IN_V + 2]
+    rho_gas = inputs[gas, IN_RHO]
+    rho_dust = inputs[dust, IN_RHO]
     t_s = pair_stopping_time(
         drag,
-        rho[gas],
-        rho[dust],
-        c_s[gas],
-        p[gas],
+        rho_gas,
+        rho_dust,
+        inputs[gas, IN_SOUND_SPEED],
+        inputs[gas, IN_PRESSURE],
         dvx * dvx + dvy * dvy + dvz * dvz,
     )
-    weight = pair_drag_weight(m[b], d_kernel, t_s, rho[gas], rho[dust])
+    m_b = inputs[b, IN_MASS]
+    weight = pair_drag_weight(m_b, d_kernel, t_s, rho_gas, rho_dust)
     proj = dvx * rx + dvy * ry + dvz * rz
     proj_star = proj
     if reconstruct:
@@ -193,11 +224,11 @@ def _pair(a, b, gas, dust, strain, reconstruct, x, v, m, rho, h, c_s, p, period,
         proj_star = proj - limited_slope(
             projected_slope(strain, a, r_quad, r_inv), projected_slope(strain, b, r_quad, r_inv)
         )
-    return rx, ry, rz, proj, proj_star, t_s, weight, m[b] / rho[b] * d_kernel
+    return rx, ry, rz, proj, proj_star, t_s, weight, m_b / inputs[b, IN_RHO] * d_kernel
 
 
 @njit(inline="always", cache=True)
-def _drag_pair(a, b, phase, strain, reconstruct, x, v, m, rho, h, c_s, p, period, consts):
+def _drag_pair(a, b, phase, strain, reconstruct, inputs, period, consts):
     """:func:`_pair` of row a (gas or dust) with neighbour b where b is of the other phase;
     w = 0 (no pair) where b is of a's own phase or neither gas nor dust."""
     phase_a = phase[a]
@@ -209,12 +240,10 @@ def _drag_pair(a, b, phase, strain, reconstruct, x, v, m, rho, h, c_s, p, period
     other = np.int64(b)
     gas = row if phase_a == GAS else other
     dust = other if phase_a == GAS else row
-    return _pair(
-        row, other, gas, dust, strain, reconstruct, x, v, m, rho, h, c_s, p, period, consts
-    )
+    return _pair(row, other, gas, dust, strain, reconstruct, inputs, period, consts)
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, fastmath={"contract"})
 def gradient_and_kernel_sum_kernel(
     phase,
     indptr,
@@ -252,9 +281,8 @@ def gradient_and_kernel_sum_kernel(
     part of the row): the later passes of the step loop over them only, without the
     entries of the list's skin.
     """
-    x, v, m, rho, h, c_s, p, period, kid, ndim, c_d, d0, d1, d2, d3, d4, d5 = pair
-    n = x.shape[0]
-    radius = RADII[kid]
+    inputs, period, kid, ndim, c_d, d0, d1, d2, d3, d4, d5 = pair
+    n = inputs.shape[0]
     norm = NORMS[kid, ndim - 1]
     for a in prange(n):
         consts = (kid, ndim, c_d, d0, d1, d2, d3, d4, d5)
@@ -279,9 +307,9 @@ def gradient_and_kernel_sum_kernel(
                     strain[a, i] = 0.0
         else:
             if reconstruct:
-                ha = h[a]
-                reach2 = (radius * ha) ** 2
-                grad_norm = norm / ha ** (ndim + 1) / (omega[a] * rho[a])
+                grad_norm = (
+                    norm * inputs[a, IN_H_INV] ** (ndim + 1) / (omega[a] * inputs[a, IN_RHO])
+                )
                 _row_strain(
                     strain,
                     a,
@@ -289,25 +317,22 @@ def gradient_and_kernel_sum_kernel(
                     same_end[a],
                     phase,
                     indices,
-                    x,
-                    v,
-                    m,
-                    h,
+                    inputs,
                     period,
                     kid,
                     ndim,
-                    reach2,
                     grad_norm,
                 )
             for k in range(other_start[a], indptr[a + 1]):
                 b = np.int64(indices[k])
                 rx, ry, rz, _, _, t_s, w, volume = _drag_pair(
-                    a, b, phase, strain, False, x, v, m, rho, h, c_s, p, period, consts
+                    a, b, phase, strain, False, inputs, period, consts
                 )
-                if w == 0.0:
-                    continue
+                # without a branch (see _pair): a pair with w = 0 adds nothing, and its
+                # slot is taken by the next partner
                 pair_indices[pair_start[a] + found] = b
-                found += 1
+                partner = w > 0.0
+                found += 1 if partner else 0
                 total += volume
                 if directional:
                     txx += volume * rx * rx
@@ -316,11 +341,10 @@ def gradient_and_kernel_sum_kernel(
                     txy += volume * rx * ry
                     txz += volume * rx * rz
                     tyz += volume * ry * rz
-                    ux += volume * (v[b, 0] - v[a, 0])
-                    uy += volume * (v[b, 1] - v[a, 1])
-                    uz += volume * (v[b, 2] - v[a, 2])
-                if t_s < ts_min:
-                    ts_min = t_s
+                    ux += volume * (inputs[b, IN_V] - inputs[a, IN_V])
+                    uy += volume * (inputs[b, IN_V + 1] - inputs[a, IN_V + 1])
+                    uz += volume * (inputs[b, IN_V + 2] - inputs[a, IN_V + 2])
+                ts_min = min(ts_min, t_s if partner else math.inf)
         pair_end[a] = pair_start[a] + found
         u2 = ux * ux + uy * uy + uz * uz
         if directional and u2 > 0.0:
@@ -346,7 +370,7 @@ def _correction(kernel_sum, a, b):
     return 2.0 / (kernel_sum[a] + kernel_sum[b])
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, fastmath={"contract"})
 def drag_rates_kernel(
     phase,
     pair_start,
@@ -374,7 +398,7 @@ def drag_rates_kernel(
     ``relaxation_rate`` Lambda_a = sum_b w_ab (eq. T7; ~ K/rho_a in a uniform mixture) is the
     rate at which the particle's velocity relaxes towards the other phase.
     """
-    x, v, m, rho, h, c_s, p, period, kid, ndim, c_d, d0, d1, d2, d3, d4, d5 = pair
+    inputs, period, kid, ndim, c_d, d0, d1, d2, d3, d4, d5 = pair
     for a in prange(phase.shape[0]):
         consts = (kid, ndim, c_d, d0, d1, d2, d3, d4, d5)
         ax = 0.0
@@ -387,7 +411,7 @@ def drag_rates_kernel(
             for k in range(pair_start[a], pair_end[a]):
                 b = pair_indices[k]
                 rx, ry, rz, proj, proj_star, _, w, _ = _drag_pair(
-                    a, b, phase, strain, reconstruct, x, v, m, rho, h, c_s, p, period, consts
+                    a, b, phase, strain, reconstruct, inputs, period, consts
                 )
                 if w == 0.0:
                     continue
@@ -405,7 +429,7 @@ def drag_rates_kernel(
         relaxation_rate[a] = rate
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, fastmath={"contract"})
 def relaxation_rate_kernel(
     phase,
     pair_start,
@@ -423,7 +447,7 @@ def relaxation_rate_kernel(
     ``reconstruct``, taken for the common argument list, are not read), so this pass skips
     the slopes and the accelerations.
     """
-    x, v, m, rho, h, c_s, p, period, kid, ndim, c_d, d0, d1, d2, d3, d4, d5 = pair
+    inputs, period, kid, ndim, c_d, d0, d1, d2, d3, d4, d5 = pair
     for a in prange(phase.shape[0]):
         consts = (kid, ndim, c_d, d0, d1, d2, d3, d4, d5)
         rate = 0.0
@@ -432,7 +456,7 @@ def relaxation_rate_kernel(
             for k in range(pair_start[a], pair_end[a]):
                 b = pair_indices[k]
                 _, _, _, _, _, _, w, _ = _drag_pair(
-                    a, b, phase, strain, False, x, v, m, rho, h, c_s, p, period, consts
+                    a, b, phase, strain, False, inputs, period, consts
                 )
                 if w == 0.0:
                     continue
@@ -440,7 +464,7 @@ def relaxation_rate_kernel(
         relaxation_rate[a] = rate
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, fastmath={"contract"})
 def implicit_velocity_kernel(
     phase,
     active,
@@ -469,19 +493,19 @@ def implicit_velocity_kernel(
     ``relaxed`` = 1 - exp(-Lambda dt) of every particle gives E_ab without an exponential per
     pair (:func:`~ashfall.physics.dust.formulas.pair_relaxation_weight`).
     """
-    x, v, m, rho, h, c_s, p, period, kid, ndim, c_d, d0, d1, d2, d3, d4, d5 = pair
+    inputs, period, kid, ndim, c_d, d0, d1, d2, d3, d4, d5 = pair
     for a in prange(phase.shape[0]):
         consts = (kid, ndim, c_d, d0, d1, d2, d3, d4, d5)
-        vx = v[a, 0]
-        vy = v[a, 1]
-        vz = v[a, 2]
+        vx = inputs[a, IN_V]
+        vy = inputs[a, IN_V + 1]
+        vz = inputs[a, IN_V + 2]
         phase_a = phase[a]
         if active[a] and (phase_a == GAS or phase_a == DUST):
             rate_a = relaxation_rate[a]
             for k in range(pair_start[a], pair_end[a]):
                 b = pair_indices[k]
                 rx, ry, rz, proj, proj_star, _, w, _ = _drag_pair(
-                    a, b, phase, strain, reconstruct, x, v, m, rho, h, c_s, p, period, consts
+                    a, b, phase, strain, reconstruct, inputs, period, consts
                 )
                 if w == 0.0:
                     continue
@@ -498,7 +522,7 @@ def implicit_velocity_kernel(
         v_new[a, 2] = vz
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, fastmath={"contract"})
 def implicit_heating_kernel(
     phase,
     active,
@@ -523,7 +547,7 @@ def implicit_heating_kernel(
     du_a = nu sum_j w_aj E_aj (v_aj . r_hat)(vbar_aj . r_hat), so that kinetic plus thermal
     energy is conserved to round-off when every particle is active.
     """
-    x, v, m, rho, h, c_s, p, period, kid, ndim, c_d, d0, d1, d2, d3, d4, d5 = pair
+    inputs, period, kid, ndim, c_d, d0, d1, d2, d3, d4, d5 = pair
     for a in prange(phase.shape[0]):
         consts = (kid, ndim, c_d, d0, d1, d2, d3, d4, d5)
         heat = 0.0
@@ -532,15 +556,15 @@ def implicit_heating_kernel(
             for k in range(pair_start[a], pair_end[a]):
                 b = pair_indices[k]
                 rx, ry, rz, proj, proj_star, _, w, _ = _drag_pair(
-                    a, b, phase, strain, reconstruct, x, v, m, rho, h, c_s, p, period, consts
+                    a, b, phase, strain, reconstruct, inputs, period, consts
                 )
                 if w == 0.0:
                     continue
                 w *= _correction(kernel_sum, a, b)
                 mean_proj = 0.5 * (
-                    (v[a, 0] + v_new[a, 0] - v[b, 0] - v_new[b, 0]) * rx
-                    + (v[a, 1] + v_new[a, 1] - v[b, 1] - v_new[b, 1]) * ry
-                    + (v[a, 2] + v_new[a, 2] - v[b, 2] - v_new[b, 2]) * rz
+                    (inputs[a, IN_V] + v_new[a, 0] - inputs[b, IN_V] - v_new[b, 0]) * rx
+                    + (inputs[a, IN_V + 1] + v_new[a, 1] - inputs[b, IN_V + 1] - v_new[b, 1]) * ry
+                    + (inputs[a, IN_V + 2] + v_new[a, 2] - inputs[b, IN_V + 2] - v_new[b, 2]) * rz
                 )
                 e_ab = pair_relaxation_weight(
                     dt, rate_a, relaxation_rate[b], relaxed[a], relaxed[b]

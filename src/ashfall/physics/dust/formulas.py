@@ -13,7 +13,7 @@ import math
 import numpy as np
 from numba import njit
 
-from ashfall.kernels._shapes import RADII, kernel_shape
+from ashfall.kernels._shapes import RADII, kernel_shape, shape_value
 from ashfall.physics.dust.drag import drag_stopping_time
 
 # Below this rate dt the exponential weights are summed as series: the closed forms lose
@@ -34,8 +34,8 @@ def drag_kernel_shape(q, kid, ndim):
     is weighted by a kernel D with D(0) = 0, whose normalisation (eq. T3) is not that of W;
     the double-hump q^2 f(q) built on the bell-shaped kernel f is more accurate than f itself.
     """
-    f, _ = kernel_shape(q, kid, ndim)
-    return q * q * f
+    # without a branch on q: the pair loops call it on every pair
+    return q * q * shape_value(q, kid, ndim)
 
 
 def _shape_moment(kid: int, ndim: int, power: int) -> float:

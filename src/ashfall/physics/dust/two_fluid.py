@@ -177,8 +177,11 @@ class TwoFluidDust(DustScheme):
         return grad_v
 
     def _pair_state(self, state, box):
-        """The ``pair`` tuple of the compiled drag loops (see ``_two_fluid_kernels``)."""
-        return (
+        """The ``pair`` tuple of the compiled drag loops (see ``_two_fluid_kernels``), its
+        per-particle rows taken from the state as it is now (the implicit update's loops read
+        the velocities of the start of the update from them)."""
+        inputs = np.empty((state.n, _kernels.PAIR_INPUT_COLUMNS))
+        _kernels.pair_inputs_kernel(
             state.x,
             state.v,
             state.m,
@@ -186,6 +189,10 @@ class TwoFluidDust(DustScheme):
             state.h,
             state["sound_speed"],
             state["pressure"],
+            inputs,
+        )
+        return (
+            inputs,
             box.period_array(),
             self.kernel.kid,
             self.ndim,
