@@ -30,25 +30,28 @@ from numba import njit, prange
 
 from ashfall.kernels._shapes import NORMS, RADII, kernel_shape, shape_derivative
 from ashfall.neighbours._periodic import min_image, separation
+from ashfall.physics.dust.drag import drag_stopping_time
 from ashfall.physics.dust.formulas import (
     drag_kernel_shape,
+    gas_adiabatic_index,
     limited_slope,
     pair_drag_weight,
     pair_relaxation_weight,
-    pair_stopping_time,
     projected_slope,
 )
 
 GAS, DUST = 0, 1
 
 #: Columns of :func:`pair_inputs_kernel`'s rows: x (0-2), v (3-5), then these.
-IN_V, IN_MASS, IN_RHO, IN_H_INV, IN_SOUND_SPEED, IN_PRESSURE = 3, 6, 7, 8, 9, 10
-PAIR_INPUT_COLUMNS = 11
+IN_V, IN_MASS, IN_RHO, IN_H_INV, IN_SOUND_SPEED, IN_GAMMA, IN_VOLUME = 3, 6, 7, 8, 9, 10, 11
+PAIR_INPUT_COLUMNS = 12
 
 
 @njit(parallel=True, cache=True)
 def pair_inputs_kernel(x, v, m, rho, h, sound_speed, pressure, out):
-    """Per particle, in one row: x (3), v (3), m, rho, 1/h, c_s, P."""
+    """Per particle, in one row: x (3), v (3), m, rho, 1/h, c_s, the index gamma = rho c_s^2/P
+    of :func:`~ashfall.physics.dust.formulas.gas_adiabatic_index` and the volume m/rho: the
+    divisions made once per particle instead of once per pair."""
     for a in prange(x.shape[0]):
         for i in range(3):
             out[a, i] = x[a, i]
@@ -57,7 +60,8 @@ def pair_inputs_kernel(x, v, m, rho, h, sound_speed, pressure, out):
         out[a, IN_RHO] = rho[a]
         out[a, IN_H_INV] = 1.0 / h[a]
         out[a, IN_SOUND_SPEED] = sound_speed[a]
-        out[a, IN_PRESSURE] = pressure[a]
+        out[a, IN_GAMMA] = gas_adiabatic_index(rho[a], pressure[a], sound_speed[a])
+        out[a, IN_VOLUME] = m[a] / rho[a]
 
 
 @njit(inline="always", cache=True)
@@ -206,13 +210,14 @@ def _pair(a, b, gas, dust, strain, reconstruct, inputs, period, consts):
     dvz = inputs[a, IN_V + 2] - inputs[b, IN_V + 2]
     rho_gas = inputs[gas, IN_RHO]
     rho_dust = inputs[dust, IN_RHO]
-    t_s = pair_stopping_time(
+    t_s = drag_stopping_time(
         drag,
+        drag[1],
         rho_gas,
         rho_dust,
         inputs[gas, IN_SOUND_SPEED],
-        inputs[gas, IN_PRESSURE],
         dvx * dvx + dvy * dvy + dvz * dvz,
+        inputs[gas, IN_GAMMA],
     )
     m_b = inputs[b, IN_MASS]
     weight = pair_drag_weight(m_b, d_kernel, t_s, rho_gas, rho_dust)
@@ -224,7 +229,7 @@ def _pair(a, b, gas, dust, strain, reconstruct, inputs, period, consts):
         proj_star = proj - limited_slope(
             projected_slope(strain, a, r_quad, r_inv), projected_slope(strain, b, r_quad, r_inv)
         )
-    return rx, ry, rz, proj, proj_star, t_s, weight, m_b / inputs[b, IN_RHO] * d_kernel
+    return rx, ry, rz, proj, proj_star, t_s, weight, inputs[b, IN_VOLUME] * d_kernel
 
 
 @njit(inline="always", cache=True)

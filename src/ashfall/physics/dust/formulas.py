@@ -173,11 +173,11 @@ def limited_slope(slope_a, slope_b):
     midpoint, free of the part of v_a - v_b that only reflects the velocity gradient across
     the kernel (the cause of the over-damping when h > c_s t_s).
     """
-    if slope_a * slope_b <= 0.0:
-        return 0.0
     mean = abs(0.5 * (slope_a + slope_b))
     bound = 2.0 * min(abs(slope_a), abs(slope_b))
-    return math.copysign(min(mean, bound), slope_a)
+    limited = math.copysign(min(mean, bound), slope_a)
+    # a select, not a branch: the slopes' signs vary from pair to pair
+    return limited if slope_a * slope_b > 0.0 else 0.0
 
 
 # --------------------------------------------------------------------------------------------
