@@ -24,6 +24,7 @@ from ashfall.neighbours.density import grown_search_radius, solve_density
 from ashfall.neighbours.search import NeighbourWorkspace
 from ashfall.physics.base import PhysicsModule
 from ashfall.state import Derivatives
+from ashfall.state.particles import PHASES
 
 #: Neighbour lists are built out to (1 + SKIN) kernel radii so that h may grow by that much
 #: during the density iteration without a new search.
@@ -32,6 +33,18 @@ SKIN = 0.05
 
 class NonFiniteError(FloatingPointError):
     """A NaN or infinity appeared; the message names the particle, the field and the step."""
+
+
+def own_phase_rows(modules) -> tuple:
+    """The phases whose neighbour rows may hold their own phase only: those that no module
+    reads beyond their own phase (``PhysicsModule.other_phase_rows``); none if a module does
+    not say."""
+    needed = set()
+    for module in modules:
+        if module.other_phase_rows is None:
+            return ()
+        needed.update(module.other_phase_rows)
+    return tuple(p for p in PHASES if p not in needed)
 
 
 class Simulation:
@@ -85,6 +98,7 @@ class Simulation:
         self.nbrs = None  # the neighbour list of the current state, once computed
         # the neighbour list of the current state is a view into these buffers
         self._neighbour_workspace = NeighbourWorkspace()
+        self._own_phase_only = own_phase_rows(self.modules)
         self.time = 0.0
         self.step_count = 0
         self.dt = 0.0
@@ -125,6 +139,7 @@ class Simulation:
                 symmetric=True,
                 workspace=self._neighbour_workspace,
                 phase=phase,
+                own_phase_only=self._own_phase_only,
             )
             t2 = _time.perf_counter()
             timings["tree"] += t2 - t0

@@ -233,6 +233,45 @@ def test_rows_split_by_phase():
         np.testing.assert_array_equal(others, row[phase[row] != phase[a]])
 
 
+def test_rows_of_own_phase_only():
+    # The rows of the phases in own_phase_only hold exactly their own part of the split
+    # list, in its order, with an empty other part; the other rows are the split ones; the
+    # list is that much shorter, and the same when the scratch is filled and compacted in
+    # many small blocks.
+    rng = np.random.default_rng(13)
+    box = make_box(3, "periodic")
+    x = positions("clustered", 1500, box, rng)
+    radius = adaptive_radius(x, box, 40, rng)
+    tree = build_tree(x, 3, box)
+    phase = rng.integers(0, 3, x.shape[0]).astype(np.int8)
+    split = find_neighbours(tree, x, radius, box, phase=phase)
+    dropped = find_neighbours(tree, x, radius, box, phase=phase, own_phase_only=(1, 2))
+    assert dropped.own_phase_only == (1, 2)
+    kept = 0
+    for a in range(split.n):
+        own = split.indices[split.indptr[a] : split.same_end[a]]
+        row = dropped.indices[dropped.indptr[a] : dropped.indptr[a + 1]]
+        if phase[a] == 0:
+            np.testing.assert_array_equal(row, split.row(a))
+            assert dropped.same_end[a] - dropped.indptr[a] == own.size
+        else:
+            np.testing.assert_array_equal(row, own)
+            assert dropped.same_end[a] == dropped.other_start[a] == dropped.indptr[a + 1]
+        kept += row.size
+    assert kept == dropped.nnz < split.nnz
+    xt, rs2 = _prepare(tree, x, radius, box)
+    own_only = np.array([0, 1, 1, 0, 0, 0, 0, 0], dtype=np.uint8)
+    same_end = np.empty(x.shape[0], dtype=np.int64)
+    indptr, indices, _ = _neighbour_rows(
+        tree, xt, rs2, True, 2000, phase=phase, same_end=same_end, own_only=own_only
+    )
+    np.testing.assert_array_equal(indptr, dropped.indptr)
+    np.testing.assert_array_equal(indices, dropped.indices)
+    np.testing.assert_array_equal(same_end, dropped.same_end)
+    with pytest.raises(ValueError, match="own_phase_only"):
+        find_neighbours(tree, x, radius, box, phase=phase, own_phase_only=(9,))
+
+
 @pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="needs two threads")
 def test_independent_of_thread_count():
     rng = np.random.default_rng(10)

@@ -12,6 +12,7 @@ from ashfall.neighbours.tree import (
     AUTO,
     Tree,
     block_compact,
+    block_keep_own_phase,
     block_rows,
     candidate_particles,
     merge_candidates,
@@ -30,6 +31,8 @@ _SCRATCH_ENTRIES = 4 * 1024 * 1024
 # growth of a workspace buffer beyond what one search needed, so that a list that lengthens
 # a little from step to step does not reallocate every step
 _WORKSPACE_SLACK = 1.1
+# phases a list can tell apart (ParticleState.phase: gas 0, dust 1, sinks 2; room to spare)
+_PHASES = 8
 
 
 class NeighbourWorkspace:
@@ -84,6 +87,11 @@ class NeighbourList:
     ``other_start`` is ``indptr[:-1]`` (views): each bounds the whole row, and the loops'
     phase tests do the selection, so they give the same result either way.
 
+    The rows of the phases in ``own_phase_only`` hold their own phase only (their other
+    part is empty): the modules of the run read no other phase from them (the two-fluid
+    drag gathers the dust's gas partners from the gas rows), and the list is that much
+    shorter.
+
     Parameters
     ----------
     indptr : ndarray of int64, shape (n + 1,)
@@ -93,12 +101,15 @@ class NeighbourList:
     same_end, other_start : ndarray of int64, shape (n,), optional
         End of the own-phase part and start of the other phases' part of each row (both
         the split where the rows are split); the whole rows by default.
+    own_phase_only : tuple of int, optional
+        Phases whose rows hold their own phase only.
     """
 
     indptr: np.ndarray
     indices: np.ndarray
     same_end: np.ndarray | None = None
     other_start: np.ndarray | None = None
+    own_phase_only: tuple = ()
 
     def __post_init__(self):
         # frozen: the defaults are set through object.__setattr__
@@ -134,6 +145,7 @@ def find_neighbours(
     symmetric: bool = True,
     workspace: NeighbourWorkspace | None = None,
     phase: np.ndarray | None = None,
+    own_phase_only: tuple = (),
 ) -> NeighbourList:
     """All pairs closer than the search radius, minimum image along periodic axes.
 
@@ -163,6 +175,8 @@ def find_neighbours(
         Phase of each particle (``ParticleState.phase``): where it holds more than one
         phase, every row is split into its own phase and the others (see
         :class:`NeighbourList`).
+    own_phase_only : tuple of int, optional
+        With ``phase``: phases (0 to 7) whose rows keep their own phase only.
 
     Returns
     -------
@@ -184,11 +198,27 @@ def find_neighbours(
             raise ValueError(f"phase has shape {phase.shape}, expected ({tree.n},)")
         if tree.n == 0 or phase.min() == phase.max():
             phase = None  # one phase: nothing to split
+    if phase is None:
+        own_phase_only = ()
+    own_only = np.zeros(_PHASES, dtype=np.uint8)
+    for ph in own_phase_only:
+        if not 0 <= int(ph) < _PHASES:
+            raise ValueError(f"own_phase_only holds phase {ph}; phases are 0 to {_PHASES - 1}")
+        own_only[int(ph)] = 1
     same_end = None if phase is None else np.empty(tree.n, dtype=np.int64)
     indptr, indices, _ = _neighbour_rows(
-        tree, xt, rs2, bool(symmetric), workspace=workspace, phase=phase, same_end=same_end
+        tree,
+        xt,
+        rs2,
+        bool(symmetric),
+        workspace=workspace,
+        phase=phase,
+        same_end=same_end,
+        own_only=own_only,
     )
-    return NeighbourList(indptr, indices, same_end, same_end)
+    return NeighbourList(
+        indptr, indices, same_end, same_end, tuple(sorted(int(p) for p in own_phase_only))
+    )
 
 
 def neighbour_search_cost(
@@ -274,6 +304,7 @@ def _neighbour_rows(
     workspace: NeighbourWorkspace | None = None,
     phase: np.ndarray | None = None,
     same_end: np.ndarray | None = None,
+    own_only: np.ndarray | None = None,
 ):
     """The CSR neighbour list of all particles; see :func:`find_neighbours`.
 
@@ -309,6 +340,8 @@ def _neighbour_rows(
         Split every row by phase (own phase first) as it is moved to particle order.
     same_end : ndarray of int64, shape (n,), optional
         Out, with ``phase``: the end of each row's own-phase part.
+    own_only : ndarray of uint8, optional
+        With ``phase``, indexed by phase: 1 where the rows keep their own phase only.
 
     Returns
     -------
@@ -366,6 +399,9 @@ def _neighbour_rows(
     if workspace is None:
         workspace = NeighbourWorkspace()
     tree_indices = workspace.tree_indices
+    # rows of the phases in own_only lose their other phases in the scratch, before the
+    # compaction: neither copy of the list holds them
+    keep_own = phase is not None and own_only is not None and bool(own_only.any())
     first = 0
     while first < nchunks:
         # A block of chunks ends before the chunk whose bound would overflow the scratch
@@ -407,6 +443,20 @@ def _neighbour_rows(
             row_len,
             cost,
         )
+        if keep_own:
+            block_keep_own_phase(
+                first,
+                last,
+                chunk_start,
+                tree.leaves,
+                tree.node_start,
+                tree.node_count,
+                tree.perm,
+                phase,
+                own_only,
+                scratch,
+                row_len,
+            )
         last_leaf = tree.leaves[min(nleaves, last * _CHUNK) - 1]
         p0 = tree.node_start[tree.leaves[first * _CHUNK]]
         p1 = tree.node_start[last_leaf] + tree.node_count[last_leaf]

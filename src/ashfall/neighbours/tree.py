@@ -1658,6 +1658,50 @@ def block_rows(
 
 
 @njit(parallel=True, cache=True)
+def block_keep_own_phase(
+    first_chunk,
+    last_chunk,
+    chunk_start,
+    leaves,
+    node_start,
+    node_count,
+    perm,
+    phase,
+    own_only,
+    scratch,
+    row_len,
+):
+    """Drop the other phases' entries from the rows of the phases flagged in ``own_only``
+    (indexed by phase), in ``scratch``, before the rows are compacted: each chunk's rows
+    close up in place (an entry moves only towards the chunk's start) and ``row_len`` is
+    set to what is kept. No branch on the phase (see :func:`rows_to_particle_order_by_phase`):
+    every entry is written at a cursor that advances for the own phase only."""
+    nleaves = leaves.shape[0]
+    for chunk in prange(first_chunk, last_chunk):
+        first_leaf = leaves[chunk * _CHUNK]
+        last_leaf = leaves[min(nleaves, (chunk + 1) * _CHUNK) - 1]
+        read = chunk_start[chunk - first_chunk]
+        write = read
+        for p in range(node_start[first_leaf], node_start[last_leaf] + node_count[last_leaf]):
+            phase_a = phase[perm[p]]
+            length = row_len[p]
+            if own_only[phase_a]:
+                kept = 0
+                for j in range(read, read + length):
+                    b = scratch[j]
+                    scratch[write + kept] = b
+                    kept += np.int64(phase[b] == phase_a)
+                row_len[p] = kept
+                write += kept
+            else:
+                if write != read:
+                    for j in range(length):
+                        scratch[write + j] = scratch[read + j]
+                write += length
+            read += length
+
+
+@njit(parallel=True, cache=True)
 def block_compact(
     first_chunk,
     last_chunk,

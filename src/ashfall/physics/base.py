@@ -20,11 +20,17 @@ class PhysicsModule:
         Frozen dataclass of its parameters.
     requires : tuple of str
         Modules whose output this one reads (the simulation orders modules by it).
+    other_phase_rows : tuple of int or None
+        Phases (``ParticleState.phase``) whose neighbour rows this module reads beyond their
+        own phase. A phase that no module lists gets rows of its own phase only
+        (``NeighbourList.own_phase_only``): shorter lists. None, the default, reads every
+        row whole, so a module that does not say keeps every row whole.
     """
 
     name = "base"
     Params = None
     requires: tuple = ()
+    other_phase_rows: tuple | None = None
 
     def __init__(self, params, *, ndim, kernel, units):
         self.params = params

@@ -61,6 +61,8 @@ class ExternalGravity(PhysicsModule):
     """
 
     Params = ExternalGravityParams
+    # a force per particle: no neighbours
+    other_phase_rows = ()
 
     def __init__(self, params: ExternalGravityParams, *, ndim, kernel, units):
         super().__init__(params, ndim=ndim, kernel=kernel, units=units)

@@ -13,6 +13,8 @@ import numpy as np
 #: Particle type codes; ``boundary`` particles keep their velocity and internal energy
 #: fixed (Phantom's ``iboundary``) and supply the open edges of shock tubes.
 PARTICLE_TYPES = {"gas": 0, "dust": 1, "sink": 2, "boundary": 3}
+#: The values of :meth:`ParticleState.phase`: gas (boundary particles included), dust, sinks.
+PHASES = (0, 1, 2)
 
 
 @dataclass(frozen=True)

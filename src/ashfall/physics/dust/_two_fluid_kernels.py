@@ -248,6 +248,118 @@ def _drag_pair(a, b, phase, strain, reconstruct, inputs, period, consts):
     return _pair(row, other, gas, dust, strain, reconstruct, inputs, period, consts)
 
 
+@njit(inline="always", cache=True)
+def _kernel_sum_row(
+    a, row, start, end, phase, strain, inputs, period, consts, directional, write, partners, slot
+):
+    """S_a over the entries row[start:end] (eq. T3; with ``directional`` S_a = nu e.T_a.e,
+    eq. T3c) and the number of drag partners (D_ab > 0) among them, written from
+    ``partners[slot]`` on if ``write`` (a pair with D = 0 adds nothing and, without a branch,
+    its slot is taken by the next partner; see :func:`_pair`). Returns (S_a, partners)."""
+    ndim = consts[1]
+    total = 0.0
+    found = 0
+    # with ``directional``: the moments sum (m_b/rho_b) D r_hat r_hat and the mean relative
+    # velocity sum (m_b/rho_b) D (v_b - v_a) (eq. T3c)
+    txx = 0.0
+    tyy = 0.0
+    tzz = 0.0
+    txy = 0.0
+    txz = 0.0
+    tyz = 0.0
+    ux = 0.0
+    uy = 0.0
+    uz = 0.0
+    for k in range(start, end):
+        b = np.int64(row[k])
+        rx, ry, rz, _, _, _, _, volume = _drag_pair(
+            a, b, phase, strain, False, inputs, period, consts
+        )
+        if write:
+            partners[slot + found] = b
+        found += 1 if volume > 0.0 else 0
+        total += volume
+        if directional:
+            txx += volume * rx * rx
+            tyy += volume * ry * ry
+            tzz += volume * rz * rz
+            txy += volume * rx * ry
+            txz += volume * rx * rz
+            tyz += volume * ry * rz
+            ux += volume * (inputs[b, IN_V] - inputs[a, IN_V])
+            uy += volume * (inputs[b, IN_V + 1] - inputs[a, IN_V + 1])
+            uz += volume * (inputs[b, IN_V + 2] - inputs[a, IN_V + 2])
+    u2 = ux * ux + uy * uy + uz * uz
+    if directional and u2 > 0.0:
+        # nu e.T.e along the mean relative velocity e: the drag of a uniform mixture along
+        # its relative velocity is then exact on any particle arrangement
+        total = (
+            ndim
+            * (
+                ux * ux * txx
+                + uy * uy * tyy
+                + uz * uz * tzz
+                + 2.0 * (ux * uy * txy + ux * uz * txz + uy * uz * tyz)
+            )
+            / u2
+        )
+    return total, found
+
+
+@njit(cache=True)
+def transpose_partners(phase, pair_start, pair_end, pair_indices, offset):
+    """The dust rows' drag partners from the gas rows' (a list whose dust rows hold dust
+    only, ``NeighbourList.own_phase_only``): every gas partner j of dust i is a pair (j, i),
+    so dust i's partners are the gas rows that list it, in ascending order, written to
+    ``pair_indices`` from ``offset`` on and bounded by ``pair_start[i]``, ``pair_end[i]``.
+    Serial (a counting sort, two sweeps of the gas partners): a parallel scatter would race,
+    and it costs a few percent of the drag's passes."""
+    n = phase.shape[0]
+    count = np.zeros(n, dtype=np.int64)
+    for j in range(n):
+        if phase[j] == GAS:
+            for k in range(pair_start[j], pair_end[j]):
+                count[pair_indices[k]] += 1
+    for i in range(n):
+        if phase[i] == DUST:
+            pair_start[i] = offset
+            pair_end[i] = offset
+            offset += count[i]
+    for j in range(n):
+        if phase[j] == GAS:
+            for k in range(pair_start[j], pair_end[j]):
+                i = pair_indices[k]
+                pair_indices[pair_end[i]] = j
+                pair_end[i] += 1
+
+
+@njit(parallel=True, cache=True, fastmath={"contract"})
+def partner_kernel_sum_kernel(
+    phase, pair_start, pair_end, pair_indices, strain, pair, directional, kernel_sum
+):
+    """S_a of the dust particles over their transposed partners (:func:`transpose_partners`),
+    as :func:`gradient_and_kernel_sum_kernel` takes it over a whole row."""
+    inputs, period, kid, ndim, c_d, d0, d1, d2, d3, d4, d5 = pair
+    for a in prange(phase.shape[0]):
+        consts = (kid, ndim, c_d, d0, d1, d2, d3, d4, d5)
+        if phase[a] == DUST:
+            kernel_sum[a] = _kernel_sum_row(
+                a,
+                pair_indices,
+                pair_start[a],
+                pair_end[a],
+                phase,
+                strain,
+                inputs,
+                period,
+                consts,
+                directional,
+                False,
+                pair_indices,
+                0,
+            )[0]
+
+
 @njit(parallel=True, cache=True, fastmath={"contract"})
 def gradient_and_kernel_sum_kernel(
     phase,
@@ -261,12 +373,11 @@ def gradient_and_kernel_sum_kernel(
     omega,
     directional,
     kernel_sum,
-    stopping_time,
     pair_start,
     pair_indices,
     pair_end,
 ):
-    """Velocity gradient, drag-kernel sum S_a and shortest pair stopping time in one pass.
+    """Velocity gradient, drag-kernel sum S_a and the drag partners in one pass.
 
     A particle's own-phase neighbours give its velocity gradient (Price 2012, eq. 31; its
     symmetric part written into ``strain`` (n, 6) when ``reconstruct``, :func:`_row_strain`,
@@ -274,17 +385,18 @@ def gradient_and_kernel_sum_kernel(
     phase its drag-kernel sum S_a = sum_b (m_b/rho_b) D(r_ab, h_gas) (eq. T3: 1 in the
     continuum, within about 1% of it on a lattice at h_fact = 1.2; the pair weights are
     divided by (S_a + S_b)/2 when the drag is locally normalised, eq. T3b; with
-    ``directional``, S_a = nu e.T_a.e along the mean relative velocity e, eq. T3c) and
-    shortest pair stopping time (inf for a particle without any drag pair): one sweep of the
-    neighbour list instead of two, the own phase from indptr[a] to same_end[a], the other
-    from other_start[a] (NeighbourList: the two parts of a row split by phase, the whole row
-    twice if not, the phase tests selecting). The pair terms here never read the gradient,
+    ``directional``, S_a = nu e.T_a.e along the mean relative velocity e, eq. T3c): one
+    sweep of the neighbour list instead of two, the own phase from indptr[a] to same_end[a],
+    the other from other_start[a] (NeighbourList: the two parts of a row split by phase, the
+    whole row twice if not, the phase tests selecting). The pair terms here never read the gradient,
     which is still being summed.
 
-    The drag partners found (the other phase inside the gas kernel, w_ab > 0) are written to
+    The drag partners found (the other phase inside the gas kernel, D_ab > 0) are written to
     ``pair_indices[pair_start[a]:pair_end[a]]`` (pair_start[a] has room for the whole other
     part of the row): the later passes of the step loop over them only, without the
-    entries of the list's skin.
+    entries of the list's skin. This pass needs no stopping time (the partners' t_s come
+    with the next pass, :func:`drag_rates_kernel` or :func:`relaxation_rate_kernel`), so the
+    drag law is not evaluated for the list's entries beyond the kernel.
     """
     inputs, period, kid, ndim, c_d, d0, d1, d2, d3, d4, d5 = pair
     n = inputs.shape[0]
@@ -292,18 +404,6 @@ def gradient_and_kernel_sum_kernel(
     for a in prange(n):
         consts = (kid, ndim, c_d, d0, d1, d2, d3, d4, d5)
         total = 0.0
-        # with ``directional``: the moments sum (m_b/rho_b) D r_hat r_hat and the mean
-        # relative velocity sum (m_b/rho_b) D (v_b - v_a) (eq. T3c)
-        txx = 0.0
-        tyy = 0.0
-        tzz = 0.0
-        txy = 0.0
-        txz = 0.0
-        tyz = 0.0
-        ux = 0.0
-        uy = 0.0
-        uz = 0.0
-        ts_min = math.inf
         found = 0
         phase_a = phase[a]
         if phase_a != GAS and phase_a != DUST:
@@ -328,45 +428,23 @@ def gradient_and_kernel_sum_kernel(
                     ndim,
                     grad_norm,
                 )
-            for k in range(other_start[a], indptr[a + 1]):
-                b = np.int64(indices[k])
-                rx, ry, rz, _, _, t_s, w, volume = _drag_pair(
-                    a, b, phase, strain, False, inputs, period, consts
-                )
-                # without a branch (see _pair): a pair with w = 0 adds nothing, and its
-                # slot is taken by the next partner
-                pair_indices[pair_start[a] + found] = b
-                partner = w > 0.0
-                found += 1 if partner else 0
-                total += volume
-                if directional:
-                    txx += volume * rx * rx
-                    tyy += volume * ry * ry
-                    tzz += volume * rz * rz
-                    txy += volume * rx * ry
-                    txz += volume * rx * rz
-                    tyz += volume * ry * rz
-                    ux += volume * (inputs[b, IN_V] - inputs[a, IN_V])
-                    uy += volume * (inputs[b, IN_V + 1] - inputs[a, IN_V + 1])
-                    uz += volume * (inputs[b, IN_V + 2] - inputs[a, IN_V + 2])
-                ts_min = min(ts_min, t_s if partner else math.inf)
-        pair_end[a] = pair_start[a] + found
-        u2 = ux * ux + uy * uy + uz * uz
-        if directional and u2 > 0.0:
-            # nu e.T.e along the mean relative velocity e: the drag of a uniform mixture
-            # along its relative velocity is then exact on any particle arrangement
-            total = (
-                ndim
-                * (
-                    ux * ux * txx
-                    + uy * uy * tyy
-                    + uz * uz * tzz
-                    + 2.0 * (ux * uy * txy + ux * uz * txz + uy * uz * tyz)
-                )
-                / u2
+            total, found = _kernel_sum_row(
+                a,
+                indices,
+                other_start[a],
+                indptr[a + 1],
+                phase,
+                strain,
+                inputs,
+                period,
+                consts,
+                directional,
+                True,
+                pair_indices,
+                pair_start[a],
             )
+        pair_end[a] = pair_start[a] + found
         kernel_sum[a] = total
-        stopping_time[a] = ts_min
 
 
 @njit(inline="always", cache=True)
@@ -388,8 +466,10 @@ def drag_rates_kernel(
     accel,
     dudt,
     relaxation_rate,
+    stopping_time,
 ):
-    """Drag acceleration, drag heating and relaxation rate of every particle.
+    """Drag acceleration, drag heating, relaxation rate and shortest pair stopping time of
+    every particle (inf without a drag pair).
 
     Gas a (eqs. T4, T6):
       dv_a/dt = -nu sum_j w_aj (v_aj . r_hat_aj) r_hat_aj,
@@ -411,15 +491,17 @@ def drag_rates_kernel(
         az = 0.0
         heat = 0.0
         rate = 0.0
+        ts_min = math.inf
         phase_a = phase[a]
         if phase_a == GAS or phase_a == DUST:
             for k in range(pair_start[a], pair_end[a]):
                 b = pair_indices[k]
-                rx, ry, rz, proj, proj_star, _, w, _ = _drag_pair(
+                rx, ry, rz, proj, proj_star, t_s, w, _ = _drag_pair(
                     a, b, phase, strain, reconstruct, inputs, period, consts
                 )
                 if w == 0.0:
                     continue
+                ts_min = min(ts_min, t_s)
                 w *= _correction(kernel_sum, a, b)
                 f = ndim * w * proj_star
                 ax -= f * rx
@@ -432,6 +514,7 @@ def drag_rates_kernel(
         accel[a, 2] = az
         dudt[a] = heat if phase_a == GAS else 0.0
         relaxation_rate[a] = rate
+        stopping_time[a] = ts_min
 
 
 @njit(parallel=True, cache=True, fastmath={"contract"})
@@ -445,28 +528,32 @@ def relaxation_rate_kernel(
     pair,
     kernel_sum,
     relaxation_rate,
+    stopping_time,
 ):
-    """Relaxation rate Lambda_a = sum_b w_ab of every particle (eq. T7), the ``relaxation_rate``
-    of :func:`drag_rates_kernel` alone (bit for bit): what the implicit update needs before
-    its velocities. The weights do not depend on the reconstruction (``strain``,
-    ``reconstruct``, taken for the common argument list, are not read), so this pass skips
-    the slopes and the accelerations.
+    """Relaxation rate Lambda_a = sum_b w_ab of every particle (eq. T7) and shortest pair
+    stopping time, the ``relaxation_rate`` and ``stopping_time`` of :func:`drag_rates_kernel`
+    alone (bit for bit): what the implicit update needs before its velocities. The weights do
+    not depend on the reconstruction (``strain``, ``reconstruct``, taken for the common argument
+    list, are not read), so this pass skips the slopes and the accelerations.
     """
     inputs, period, kid, ndim, c_d, d0, d1, d2, d3, d4, d5 = pair
     for a in prange(phase.shape[0]):
         consts = (kid, ndim, c_d, d0, d1, d2, d3, d4, d5)
         rate = 0.0
+        ts_min = math.inf
         phase_a = phase[a]
         if phase_a == GAS or phase_a == DUST:
             for k in range(pair_start[a], pair_end[a]):
                 b = pair_indices[k]
-                _, _, _, _, _, _, w, _ = _drag_pair(
+                _, _, _, _, _, t_s, w, _ = _drag_pair(
                     a, b, phase, strain, False, inputs, period, consts
                 )
                 if w == 0.0:
                     continue
+                ts_min = min(ts_min, t_s)
                 rate += w * _correction(kernel_sum, a, b)
         relaxation_rate[a] = rate
+        stopping_time[a] = ts_min
 
 
 @njit(parallel=True, cache=True, fastmath={"contract"})

@@ -170,6 +170,8 @@ class OneFluidDust(DustScheme):
 
     Params = OneFluidDustParams
     requires = ("hydro",)
+    # the mixture's sums walk the gas rows whole (phase tests select)
+    active_other_phase_rows = (0,)
 
     def __init__(self, params: OneFluidDustParams, *, ndim, kernel, units):
         super().__init__(params, ndim=ndim, kernel=kernel, units=units)

@@ -10,6 +10,15 @@ class DustScheme(PhysicsModule):
     of the snapshot (the scheme's name, the drag law, then :meth:`scheme_details`), none while
     it is switched off."""
 
+    #: the neighbour rows the scheme reads beyond their own phase while it is on
+    #: (``PhysicsModule.other_phase_rows``; None: every row whole)
+    active_other_phase_rows: tuple | None = None
+
+    @property
+    def other_phase_rows(self):
+        """None of the rows while switched off, else ``active_other_phase_rows``."""
+        return self.active_other_phase_rows if self.params.active else ()
+
     def scheme_name(self) -> str:
         """The "Dust scheme" attribute."""
         raise NotImplementedError

@@ -129,6 +129,9 @@ class TwoFluidDust(DustScheme):
 
     Params = TwoFluidDustParams
     requires = ("hydro",)
+    # the drag gathers each gas particle's dust partners from its row, and the dust's gas
+    # partners by transposing those (:meth:`_prepare_pairs`): dust rows need no gas
+    active_other_phase_rows = (_kernels.GAS,)
 
     def __init__(self, params: TwoFluidDustParams, *, ndim, kernel, units):
         super().__init__(params, ndim=ndim, kernel=kernel, units=units)
@@ -202,8 +205,8 @@ class TwoFluidDust(DustScheme):
 
     def _prepare_pairs(self, state, nbrs, box, gradient=True):
         """The pair arguments of the drag loops, with the velocity gradient (its symmetric
-        part, the slopes of eq. T10), the kernel sum S_a (eq. T3) and the shortest pair
-        stopping time from one neighbour pass.
+        part, the slopes of eq. T10), the kernel sum S_a (eq. T3) and the drag partners from
+        one neighbour pass (the partners' stopping times come with the next pass).
 
         Returns
         -------
@@ -211,19 +214,23 @@ class TwoFluidDust(DustScheme):
             (pair_start, pair_end, pair_indices, strain, reconstruct, pair): the drag
             partners of each particle a, pair_indices[pair_start[a]:pair_end[a]], and the pair
             state, the leading arguments of the later drag loops.
-        kernel_sum, stopping_time : ndarray (n,)
+        kernel_sum : ndarray (n,)
         """
         reconstruct = self.reconstruct and gradient
         strain = np.empty((state.n, 6)) if reconstruct else _NO_GRADIENT
         pair = self._pair_state(state, box)
         kernel_sum = np.empty(state.n)
-        stopping_time = np.empty(state.n)
         # room for each row's other part (where the partners are); the later passes loop
         # over the partners only (the same pairs, w_ab > 0)
         pair_start = np.zeros(state.n + 1, dtype=np.int64)
         np.cumsum(nbrs.indptr[1:] - nbrs.other_start, out=pair_start[1:])
-        pair_indices = np.empty(int(pair_start[-1]), dtype=nbrs.indices.dtype)
+        room = int(pair_start[-1])
+        # dust rows of their own phase only: their partners are the transposed gas ones,
+        # no more than the gas rows' room, stored after it
+        transpose = _kernels.DUST in nbrs.own_phase_only
+        pair_indices = np.empty(2 * room if transpose else room, dtype=nbrs.indices.dtype)
         pair_end = np.empty(state.n, dtype=np.int64)
+        directional = self.params.drag_normalisation == "directional"
         _kernels.gradient_and_kernel_sum_kernel(
             state.phase(),
             nbrs.indptr,
@@ -234,21 +241,31 @@ class TwoFluidDust(DustScheme):
             reconstruct,
             pair,
             state.omega,
-            self.params.drag_normalisation == "directional",
+            directional,
             kernel_sum,
-            stopping_time,
             pair_start,
             pair_indices,
             pair_end,
         )
-        np.minimum(stopping_time, NO_DRAG, out=stopping_time)
+        if transpose:
+            _kernels.transpose_partners(state.phase(), pair_start, pair_end, pair_indices, room)
+            _kernels.partner_kernel_sum_kernel(
+                state.phase(),
+                pair_start,
+                pair_end,
+                pair_indices,
+                strain,
+                pair,
+                directional,
+                kernel_sum,
+            )
         pair_arrays = (pair_start, pair_end, pair_indices, strain, reconstruct, pair)
         if self.params.drag_normalisation == "kernel":
             kernel_sum[:] = 1.0
         else:
             # a particle without partners has S = 0; it appears in no pair, so any value works
             kernel_sum[kernel_sum <= 0.0] = 1.0
-        return pair_arrays, kernel_sum, stopping_time
+        return pair_arrays, kernel_sum
 
     def drag_rates(self, state, nbrs, box, prepared=None):
         """The explicit drag terms at the current state (eqs. T3-T7).
@@ -267,14 +284,28 @@ class TwoFluidDust(DustScheme):
             S_a of eq. T3 (the normalisation actually applied: ones for ``kernel``).
         """
         n = state.n
-        pair_arrays, kernel_sum, stopping_time = (
+        pair_arrays, kernel_sum = (
             self._prepare_pairs(state, nbrs, box) if prepared is None else prepared
         )
         accel = np.empty((n, 3))
         dudt = np.empty(n)
         rate = np.empty(n)
-        _kernels.drag_rates_kernel(state.phase(), *pair_arrays, kernel_sum, accel, dudt, rate)
+        stopping_time = np.empty(n)
+        _kernels.drag_rates_kernel(
+            state.phase(), *pair_arrays, kernel_sum, accel, dudt, rate, stopping_time
+        )
+        np.minimum(stopping_time, NO_DRAG, out=stopping_time)
         return accel, dudt, stopping_time, rate, kernel_sum
+
+    def _relaxation_rates(self, state, pair_arrays, kernel_sum):
+        """Lambda_a of eq. T7 and the shortest pair stopping time of every particle."""
+        rate = np.empty(state.n)
+        stopping_time = np.empty(state.n)
+        _kernels.relaxation_rate_kernel(
+            state.phase(), *pair_arrays, kernel_sum, rate, stopping_time
+        )
+        np.minimum(stopping_time, NO_DRAG, out=stopping_time)
+        return rate, stopping_time
 
     def compute_derivatives(self, state, nbrs, box, derivs):
         if not self.params.active:
@@ -284,7 +315,8 @@ class TwoFluidDust(DustScheme):
             # times; they are computed here only before the first update (outputs, the first
             # step's diagnostics), a neighbour pass saved on every later step
             if self.last_update is None:
-                _, _, stopping_time = self._prepare_pairs(state, nbrs, box, gradient=False)
+                pair_arrays, kernel_sum = self._prepare_pairs(state, nbrs, box, gradient=False)
+                _, stopping_time = self._relaxation_rates(state, pair_arrays, kernel_sum)
                 state["stopping_time"][:] = stopping_time
             return
         accel, dudt, stopping_time, _, _ = self.drag_rates(state, nbrs, box)
@@ -309,12 +341,11 @@ class TwoFluidDust(DustScheme):
         """
         if not self.params.active or not self.implicit or dt <= 0.0:
             return
-        pair_arrays, kernel_sum, stopping_time = self._prepare_pairs(state, nbrs, box)
-        state["stopping_time"][:] = stopping_time
+        pair_arrays, kernel_sum = self._prepare_pairs(state, nbrs, box)
         phase = state.phase()
         # the rates Lambda alone: the explicit accelerations of drag_rates are not needed
-        rate = np.empty(state.n)
-        _kernels.relaxation_rate_kernel(phase, *pair_arrays, kernel_sum, rate)
+        rate, stopping_time = self._relaxation_rates(state, pair_arrays, kernel_sum)
+        state["stopping_time"][:] = stopping_time
         # 1 - exp(-Lambda dt) per particle: the pairs' E_ab follow from it without exp
         relaxed = -np.expm1(-rate * float(dt))
         active = state.active_mask()

@@ -28,6 +28,8 @@ class Hydro(PhysicsModule):
     """
 
     Params = HydroParams
+    # density and pressure forces sum over each particle's own phase
+    other_phase_rows = ()
 
     def __init__(self, params: HydroParams, *, ndim, kernel, units):
         super().__init__(params, ndim=ndim, kernel=kernel, units=units)

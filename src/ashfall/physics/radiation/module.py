@@ -219,6 +219,8 @@ class Radiation(PhysicsModule):
     """
 
     Params = RadiationParams
+    # its sums run over the particle's own phase
+    other_phase_rows = ()
     requires = ("hydro",)
 
     def __init__(self, params: RadiationParams, *, ndim, kernel, units):
