@@ -29,7 +29,7 @@ import numpy as np
 from numba import njit, prange
 
 from ashfall.kernels._shapes import NORMS, RADII, kernel_shape, shape_derivative
-from ashfall.neighbours._periodic import min_image, separation
+from ashfall.neighbours._periodic import separation
 from ashfall.physics.dust.drag import drag_stopping_time
 from ashfall.physics.dust.formulas import (
     drag_kernel_shape,
@@ -62,15 +62,6 @@ def pair_inputs_kernel(x, v, m, rho, h, sound_speed, pressure, out):
         out[a, IN_SOUND_SPEED] = sound_speed[a]
         out[a, IN_GAMMA] = gas_adiabatic_index(rho[a], pressure[a], sound_speed[a])
         out[a, IN_VOLUME] = m[a] / rho[a]
-
-
-@njit(inline="always", cache=True)
-def _separation(inputs, a, b, period):
-    """dx_ab = x_a - x_b (minimum image) and |dx_ab|^2 from the rows of ``inputs``."""
-    dx = min_image(inputs[a, 0] - inputs[b, 0], period[0])
-    dy = min_image(inputs[a, 1] - inputs[b, 1], period[1])
-    dz = min_image(inputs[a, 2] - inputs[b, 2], period[2])
-    return dx, dy, dz, dx * dx + dy * dy + dz * dz
 
 
 @njit(inline="always", cache=True)
@@ -148,7 +139,7 @@ def _row_strain(strain, a, start, end, phase, indices, inputs, period, kid, ndim
         b = np.int64(indices[k])
         if phase[b] != phase_a:
             continue
-        dx, dy, dz, r2 = _separation(inputs, a, b, period)
+        dx, dy, dz, r2 = separation(inputs, a, b, period)
         if r2 == 0.0:
             continue
         r_inv = 1.0 / math.sqrt(r2)
@@ -186,7 +177,7 @@ def _pair(a, b, gas, dust, strain, reconstruct, inputs, period, consts):
     """
     kid, ndim, c_d = consts[0], consts[1], consts[2]
     drag = consts[3:]
-    dx, dy, dz, r2 = _separation(inputs, a, b, period)
+    dx, dy, dz, r2 = separation(inputs, a, b, period)
     h_inv = inputs[gas, IN_H_INV]
     # a pair beyond the kernel gets D = 0 and so w = 0 from the shape itself: a test on r
     # here, taken one way or the other for a quarter of the list's entries (its skin, the

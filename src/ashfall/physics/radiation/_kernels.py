@@ -12,7 +12,7 @@ import numpy as np
 from numba import njit, prange
 
 from ashfall.kernels._shapes import NORMS, RADII, kernel_shape, shape_derivative
-from ashfall.neighbours._periodic import min_image, separation
+from ashfall.neighbours._periodic import separation
 from ashfall.physics.radiation.formulas import (
     eddington_contraction,
     exchange_rate,
@@ -387,10 +387,8 @@ def _pair_terms(inputs, a, b, period, kid, ndim, radius):
     geometry the g_ab of :func:`~ashfall.physics.radiation.formulas.pair_geometry`
     (docs/radiation.md eq. 8) in the grouping -1/2 m_b (1/r) (1/rho_a 1/rho_b) (C_a df_a /
     Omega_a + C_b df_b / Omega_b), equal to it to round-off."""
-    dx = min_image(inputs[a, 0] - inputs[b, 0], period[0])
-    dy = min_image(inputs[a, 1] - inputs[b, 1], period[1])
-    dz = min_image(inputs[a, 2] - inputs[b, 2], period[2])
-    r2 = dx * dx + dy * dy + dz * dz
+    # the rows start with x: the separation of rows a, b is that of the positions
+    dx, dy, dz, r2 = separation(inputs, a, b, period)
     if r2 == 0.0:
         return 0, 0.0, 0.0, 0.0, 0.0, 0.0
     r = math.sqrt(r2)
