@@ -21,12 +21,13 @@ from ashfall.analytic.dust import (
     mixture_stopping_time,
 )
 from ashfall.config import resolve_config
+from ashfall.neighbours import build_tree, find_neighbours
 from ashfall.physics.dust import validation as dv
 from ashfall.physics.dust.formulas import drag_kernel_norm
 from ashfall.physics.dust.two_fluid import TwoFluidDust
 from ashfall.setups import dustybox
 from ashfall.setups.base import InitialConditions
-from ashfall.simulation import Simulation
+from ashfall.simulation import SKIN, Simulation
 from ashfall.state import Box, ParticleState
 
 # --- dustybox (validation.md 4.2; Phantom's test_dustybox, cubic kernel) ---------------------
@@ -43,6 +44,9 @@ NOISE = 1e-6
 # --- drag conservation (validation.md 4.3; Phantom's test_drag) ------------------------------
 TOL_MOMENTUM = 1e-7
 TOL_ANGULAR = 5e-4
+# the drag from dust rows of their own phase against whole rows, relative to the largest entry:
+# the same sums in another order (measured: 8e-16)
+ROUND_OFF = 1e-14
 TOL_ENERGY = 1e-6
 # --- dustywave (validation.md 4.4) ---------------------------------------------------------
 TOL_WAVE_L2 = 0.02
@@ -230,6 +234,28 @@ def test_drag_conserves_momentum_and_energy(periodic, rng):
         torque = np.sum(s.m[:, None] * np.cross(s.x, accel), axis=0)
         print(f"drag: |sum r x m a| = {np.abs(torque).max():.2e} (threshold {TOL_ANGULAR:g})")
         assert np.abs(torque).max() <= TOL_ANGULAR
+
+
+def test_dust_rows_of_own_phase_give_the_same_drag(rng):
+    """A run's list holds dust only in the dust rows (the drag transposes the gas rows'
+    partners); the drag terms are those of a list with every row whole, to round-off (the
+    dust rows sum their partners in another order)."""
+    sim = drag_simulation(True, rng, "explicit")
+    s = sim.state
+    module = next(m for m in sim.modules if isinstance(m, TwoFluidDust))
+    assert sim.nbrs.own_phase_only == (1, 2)
+    tree = build_tree(s.x, 3, sim.box)
+    radius = sim.kernel.radius * s.h * (1.0 + SKIN)
+    lists = [
+        find_neighbours(tree, s.x, radius, sim.box, phase=s.phase(), own_phase_only=own)
+        for own in ((1, 2), ())
+    ]
+    assert lists[0].nnz < lists[1].nnz
+    split, whole = (module.drag_rates(s, nbrs, sim.box) for nbrs in lists)
+    for got, ref in zip(split, whole, strict=True):
+        error = np.abs(got - ref).max() / np.abs(ref).max()
+        print(f"own-phase dust rows against whole rows: {error:.1e}")
+        assert error <= ROUND_OFF
 
 
 def test_implicit_drag_conserves_momentum_and_energy(rng):

@@ -221,7 +221,7 @@ class TwoFluidDust(DustScheme):
         pair = self._pair_state(state, box)
         kernel_sum = np.empty(state.n)
         # room for each row's other part (where the partners are); the later passes loop
-        # over the partners only (the same pairs, w_ab > 0)
+        # over the partners only (the pairs inside the gas kernel, D_ab > 0)
         pair_start = np.zeros(state.n + 1, dtype=np.int64)
         np.cumsum(nbrs.indptr[1:] - nbrs.other_start, out=pair_start[1:])
         room = int(pair_start[-1])
