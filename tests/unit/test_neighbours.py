@@ -236,8 +236,8 @@ def test_rows_split_by_phase():
 def test_rows_of_own_phase_only():
     # The rows of the phases in own_phase_only hold exactly their own part of the split
     # list, in its order, with an empty other part; the other rows are the split ones; the
-    # list is that much shorter, and the same when the scratch is filled and compacted in
-    # many small blocks.
+    # list is that much shorter, and the same with either search strategy and when the scratch
+    # is filled and compacted in many small blocks.
     rng = np.random.default_rng(13)
     box = make_box(3, "periodic")
     x = positions("clustered", 1500, box, rng)
@@ -261,13 +261,14 @@ def test_rows_of_own_phase_only():
     assert kept == dropped.nnz < split.nnz
     xt, rs2 = _prepare(tree, x, radius, box)
     own_only = np.array([0, 1, 1, 0, 0, 0, 0, 0], dtype=np.uint8)
-    same_end = np.empty(x.shape[0], dtype=np.int64)
-    indptr, indices, _ = _neighbour_rows(
-        tree, xt, rs2, True, 2000, phase=phase, same_end=same_end, own_only=own_only
-    )
-    np.testing.assert_array_equal(indptr, dropped.indptr)
-    np.testing.assert_array_equal(indices, dropped.indices)
-    np.testing.assert_array_equal(same_end, dropped.same_end)
+    for strategy in (AUTO, DENSE, SPARSE):
+        same_end = np.empty(x.shape[0], dtype=np.int64)
+        indptr, indices, _ = _neighbour_rows(
+            tree, xt, rs2, True, 2000, strategy, phase=phase, same_end=same_end, own_only=own_only
+        )
+        np.testing.assert_array_equal(indptr, dropped.indptr)
+        np.testing.assert_array_equal(indices, dropped.indices)
+        np.testing.assert_array_equal(same_end, dropped.same_end)
     with pytest.raises(ValueError, match="own_phase_only"):
         find_neighbours(tree, x, radius, box, phase=phase, own_phase_only=(9,))
 
