@@ -12,6 +12,7 @@ from ashfall.neighbours.tree import (
     AUTO,
     Tree,
     block_compact,
+    block_keep_own_phase,
     block_rows,
     candidate_particles,
     merge_candidates,
@@ -398,13 +399,9 @@ def _neighbour_rows(
     if workspace is None:
         workspace = NeighbourWorkspace()
     tree_indices = workspace.tree_indices
-    # the rows of the phases in own_only are searched for their own phase only: neither the
-    # scratch nor either copy of the list holds their other phases
-    if phase is None or own_only is None:
-        own_only = np.zeros(1, dtype=np.uint8)
-        row_phase = np.zeros(n, dtype=np.int8)
-    else:
-        row_phase = phase
+    # rows of the phases in own_only lose their other phases in the scratch, before the
+    # compaction: neither copy of the list holds them
+    keep_own = phase is not None and own_only is not None and bool(own_only.any())
     first = 0
     while first < nchunks:
         # A block of chunks ends before the chunk whose bound would overflow the scratch
@@ -442,12 +439,24 @@ def _neighbour_rows(
             symmetric,
             strategy,
             sparse_trial,
-            row_phase,
-            own_only,
             scratch,
             row_len,
             cost,
         )
+        if keep_own:
+            block_keep_own_phase(
+                first,
+                last,
+                chunk_start,
+                tree.leaves,
+                tree.node_start,
+                tree.node_count,
+                tree.perm,
+                phase,
+                own_only,
+                scratch,
+                row_len,
+            )
         last_leaf = tree.leaves[min(nleaves, last * _CHUNK) - 1]
         p0 = tree.node_start[tree.leaves[first * _CHUNK]]
         p1 = tree.node_start[last_leaf] + tree.node_count[last_leaf]

@@ -1232,9 +1232,6 @@ def _leaf_rows_dense(
     cshift,
     cid,
     hit,
-    cphase,
-    phase,
-    own_only,
     out,
     out_start,
     row_len,
@@ -1265,12 +1262,6 @@ def _leaf_rows_dense(
     pz = period[2]
     pos = out_start
     leaf_start = node_start[leaf]
-    filtering = own_only.any()
-    if filtering:
-        # each candidate's phase as a bit, each row's kept phases as a mask: one AND in the
-        # pair test rather than a pass of its own
-        for j in range(m):
-            cphase[j] = np.uint8(1) << np.uint8(phase[cid[j]])
     for pa in range(leaf_start, leaf_start + node_count[leaf]):
         xa = xt[0, pa]
         ya = xt[1, pa]
@@ -1278,34 +1269,7 @@ def _leaf_rows_dense(
         ra2 = rs2[pa]
         # No branches on the pair's outcome, so that the loops vectorise; separations are
         # rounded as separation() rounds them (x_a - x_b, then the image shift).
-        if filtering:
-            phase_a = phase[perm[pa]]
-            kept = (np.uint8(1) << np.uint8(phase_a)) if own_only[phase_a] else np.uint8(255)
-            if mode == 0:
-                for j in range(m):
-                    dx = xa - cx[0, j]
-                    dy = ya - cx[1, j]
-                    dz = za - cx[2, j]
-                    hit[j] = (dx * dx + dy * dy + dz * dz < max(ra2, cr[j])) & (
-                        (cphase[j] & kept) != 0
-                    )
-            elif mode == 1:
-                for j in range(m):
-                    dx = (xa - cx[0, j]) - cshift[0, j]
-                    dy = (ya - cx[1, j]) - cshift[1, j]
-                    dz = (za - cx[2, j]) - cshift[2, j]
-                    hit[j] = (dx * dx + dy * dy + dz * dz < max(ra2, cr[j])) & (
-                        (cphase[j] & kept) != 0
-                    )
-            else:
-                for j in range(m):
-                    dx = min_image(xa - cx[0, j], px)
-                    dy = min_image(ya - cx[1, j], py)
-                    dz = min_image(za - cx[2, j], pz)
-                    hit[j] = (dx * dx + dy * dy + dz * dz < max(ra2, cr[j])) & (
-                        (cphase[j] & kept) != 0
-                    )
-        elif mode == 0:
+        if mode == 0:
             for j in range(m):
                 dx = xa - cx[0, j]
                 dy = ya - cx[1, j]
@@ -1337,11 +1301,10 @@ def _leaf_rows_dense(
 
 @njit(inline="always", cache=True)
 def _pairs_with_leaf(
-    pa, other, xt, rs2, perm, node_start, node_count, period, weight, phase, keep, out, pos, nrow
+    pa, other, xt, rs2, perm, node_start, node_count, period, weight, out, pos, nrow
 ):
     """Append to the row at out[pos:] the particles of leaf ``other`` that are neighbours of
-    the particle at tree position pa (branch-free compaction), of phase ``keep`` only if
-    keep >= 0; returns the new row length."""
+    the particle at tree position pa (branch-free compaction); returns the new row length."""
     xa = xt[0, pa]
     ya = xt[1, pa]
     za = xt[2, pa]
@@ -1350,13 +1313,8 @@ def _pairs_with_leaf(
         dx = min_image(xa - xt[0, pb], period[0])
         dy = min_image(ya - xt[1, pb], period[1])
         dz = min_image(za - xt[2, pb], period[2])
-        b = perm[pb]
-        out[pos + nrow] = b
-        nrow += (
-            (dx * dx + dy * dy + dz * dz < max(ra2, weight * rs2[pb]))
-            & (pb != pa)
-            & ((keep < 0) | (phase[b] == keep))
-        )
+        out[pos + nrow] = perm[pb]
+        nrow += (dx * dx + dy * dy + dz * dz < max(ra2, weight * rs2[pb])) & (pb != pa)
     return nrow
 
 
@@ -1378,15 +1336,12 @@ def _particle_row_sparse(
     node_next,
     period,
     weight,
-    phase,
-    own_only,
     out,
     pos,
 ):
     """Row of one particle from a walk with its own radius (gather), merged in preorder with
     its leaf's scatter candidates ``scat[s0:s1]``, each kept if the particle lies within the
-    candidate's largest radius of its box (and of the particle's own phase where
-    ``own_only`` flags it).
+    candidate's largest radius of its box.
 
     Returns
     -------
@@ -1395,8 +1350,6 @@ def _particle_row_sparse(
     """
     nnodes = node_next.shape[0]
     ra2 = rs2[pa]
-    phase_a = phase[perm[pa]]
-    keep = np.int64(phase_a) if own_only[phase_a] else np.int64(-1)
     nrow = 0
     ntests = 0
     nvisits = 0
@@ -1422,8 +1375,6 @@ def _particle_row_sparse(
                             node_count,
                             period,
                             weight,
-                            phase,
-                            keep,
                             out,
                             pos,
                             nrow,
@@ -1433,20 +1384,7 @@ def _particle_row_sparse(
                 if s < s1 and scat[s] == node:
                     s += 1
                 nrow = _pairs_with_leaf(
-                    pa,
-                    node,
-                    xt,
-                    rs2,
-                    perm,
-                    node_start,
-                    node_count,
-                    period,
-                    weight,
-                    phase,
-                    keep,
-                    out,
-                    pos,
-                    nrow,
+                    pa, node, xt, rs2, perm, node_start, node_count, period, weight, out, pos, nrow
                 )
                 ntests += node_count[node]
                 node = node_next[node]
@@ -1460,20 +1398,7 @@ def _particle_row_sparse(
         reach2 = node_hmax[other] * node_hmax[other]
         if point_box_gap2(xt, pa, node_lo, node_hi, other, period) < reach2:
             nrow = _pairs_with_leaf(
-                pa,
-                other,
-                xt,
-                rs2,
-                perm,
-                node_start,
-                node_count,
-                period,
-                weight,
-                phase,
-                keep,
-                out,
-                pos,
-                nrow,
+                pa, other, xt, rs2, perm, node_start, node_count, period, weight, out, pos, nrow
             )
             ntests += node_count[other]
         s += 1
@@ -1509,9 +1434,6 @@ def leaf_rows(
     cshift,
     cid,
     hit,
-    cphase,
-    phase,
-    own_only,
     out,
     out_start,
     row_len,
@@ -1542,13 +1464,8 @@ def leaf_rows(
         AUTO, DENSE or SPARSE; all give the same rows.
     sparse_trial : int
         With AUTO, leaves with more candidate leaves than this are costed for SPARSE.
-    cx, cr, cshift, cid, hit, cphase : buffers of capacity at least ``m`` (see
-        :func:`_gather_candidates`; ``cphase`` the candidates' phases as bits)
-    phase : ndarray of int8, shape (n,)
-        Phase of each particle (particle order; zeros for a list not split by phase).
-    own_only : ndarray of uint8, indexed by phase
-        1 where the rows of that phase keep their own phase only (searched so, not filtered
-        afterwards).
+    cx, cr, cshift, cid, hit : buffers of capacity at least ``m`` (see
+        :func:`_gather_candidates`)
     out : ndarray of int32
         Rows are written from ``out[out_start]`` on, in tree order of the leaf's particles;
         ``node_count[leaf] * m`` entries must fit.
@@ -1586,8 +1503,6 @@ def leaf_rows(
             node_next,
             period,
             weight,
-            phase,
-            own_only,
             out,
             out_start,
         )
@@ -1616,8 +1531,6 @@ def leaf_rows(
                 node_next,
                 period,
                 weight,
-                phase,
-                own_only,
                 out,
                 pos,
             )
@@ -1647,9 +1560,6 @@ def leaf_rows(
         cshift,
         cid,
         hit,
-        cphase,
-        phase,
-        own_only,
         out,
         out_start,
         row_len,
@@ -1686,8 +1596,6 @@ def block_rows(
     symmetric,
     strategy,
     sparse_trial,
-    phase,
-    own_only,
     scratch,
     row_len,
     cost,
@@ -1708,7 +1616,6 @@ def block_rows(
         cr = np.empty(width, dtype=np.float64)
         cid = np.empty(width, dtype=np.int32)
         hit = np.empty(width, dtype=np.uint8)
-        cphase = np.empty(width, dtype=np.uint8)
         # Leaves write compactly one after another (each within the chunk's bound), so the
         # scratch memory touched is little more than the result.
         pos = chunk_start[chunk - first_chunk]
@@ -1741,9 +1648,6 @@ def block_rows(
                 cshift,
                 cid,
                 hit,
-                cphase,
-                phase,
-                own_only,
                 scratch,
                 pos,
                 row_len,
@@ -1751,6 +1655,50 @@ def block_rows(
             pos += nwritten
             cost[k, 1] = nvisits
             cost[k, 2] = ntests
+
+
+@njit(parallel=True, cache=True)
+def block_keep_own_phase(
+    first_chunk,
+    last_chunk,
+    chunk_start,
+    leaves,
+    node_start,
+    node_count,
+    perm,
+    phase,
+    own_only,
+    scratch,
+    row_len,
+):
+    """Drop the other phases' entries from the rows of the phases flagged in ``own_only``
+    (indexed by phase), in ``scratch``, before the rows are compacted: each chunk's rows
+    close up in place (an entry moves only towards the chunk's start) and ``row_len`` is
+    set to what is kept. No branch on the phase (see :func:`rows_to_particle_order_by_phase`):
+    every entry is written at a cursor that advances for the own phase only."""
+    nleaves = leaves.shape[0]
+    for chunk in prange(first_chunk, last_chunk):
+        first_leaf = leaves[chunk * _CHUNK]
+        last_leaf = leaves[min(nleaves, (chunk + 1) * _CHUNK) - 1]
+        read = chunk_start[chunk - first_chunk]
+        write = read
+        for p in range(node_start[first_leaf], node_start[last_leaf] + node_count[last_leaf]):
+            phase_a = phase[perm[p]]
+            length = row_len[p]
+            if own_only[phase_a]:
+                kept = 0
+                for j in range(read, read + length):
+                    b = scratch[j]
+                    scratch[write + kept] = b
+                    kept += np.int64(phase[b] == phase_a)
+                row_len[p] = kept
+                write += kept
+            else:
+                if write != read:
+                    for j in range(length):
+                        scratch[write + j] = scratch[read + j]
+                write += length
+            read += length
 
 
 @njit(parallel=True, cache=True)

@@ -30,13 +30,13 @@ from numba import njit, prange
 
 from ashfall.kernels._shapes import NORMS, RADII, kernel_shape, shape_derivative
 from ashfall.neighbours._periodic import separation
-from ashfall.physics.dust.drag import drag_stopping_time
 from ashfall.physics.dust.formulas import (
     drag_kernel_shape,
     gas_adiabatic_index,
     limited_slope,
     pair_drag_weight,
     pair_relaxation_weight,
+    pair_stopping_time,
     projected_slope,
 )
 
@@ -201,14 +201,13 @@ def _pair(a, b, gas, dust, strain, reconstruct, inputs, period, consts):
     dvz = inputs[a, IN_V + 2] - inputs[b, IN_V + 2]
     rho_gas = inputs[gas, IN_RHO]
     rho_dust = inputs[dust, IN_RHO]
-    t_s = drag_stopping_time(
+    t_s = pair_stopping_time(
         drag,
-        drag[1],
         rho_gas,
         rho_dust,
         inputs[gas, IN_SOUND_SPEED],
-        dvx * dvx + dvy * dvy + dvz * dvz,
         inputs[gas, IN_GAMMA],
+        dvx * dvx + dvy * dvy + dvz * dvz,
     )
     m_b = inputs[b, IN_MASS]
     weight = pair_drag_weight(m_b, d_kernel, t_s, rho_gas, rho_dust)
