@@ -98,9 +98,15 @@ def test_forced_split_reaches_terminal_velocity_and_conserves():
     assert heat > 0.0
 
 
-def _damping(courant):
+def _damping(courant, nx=64, integrator="implicit"):
     sim, times, amplitudes = dv.run_dustywave_mode(
-        {"drag_coefficient": 1000.0, "nx": 64, "tmax": 2.0, "run.courant": courant}
+        {
+            "drag_coefficient": 1000.0,
+            "nx": nx,
+            "tmax": 2.0,
+            "run.courant": courant,
+            "dust_two_fluid.integrator": integrator,
+        }
     )
     p = sim.config.sections["setup"]
     roots = dustywave_dispersion_roots(
@@ -114,9 +120,10 @@ def _damping(courant):
 @pytest.mark.xfail(
     strict=True,
     reason="measured: damping 1.28x exact at Courant 0.3, 1.49x at 0.15, 1.75x at 0.075 (4.83x "
-    "before the forced split): it grows as dt shrinks, the pair drag's own over-damping where "
-    "h > c_s t_s (LP12a, h/(c_s t_s) = 31), not a splitting error; at 128 per wavelength "
-    "1.031x and 1.046x at half the step",
+    "before the forced split): it grows as dt shrinks towards the semi-discrete scheme's 2.29x "
+    "(explicit drag at dt < t_s), the pair drag's own over-damping where h > c_s t_s (LP12a, "
+    "h/(c_s t_s) = 31), not a splitting error; at 128 per wavelength 1.031x and 1.046x at "
+    "half the step (test_dustywave_k1000_bars_met_where_resolved)",
 )
 def test_dustywave_k1000_damping_and_step_independence():
     """K = 1000, D = 1, 64 per wavelength: the fitted damping rate of the gas-velocity mode
@@ -130,6 +137,53 @@ def test_dustywave_k1000_damping_and_step_independence():
         f"dustywave two-fluid K=1000: damping {damping:.4e} ({steps} steps) vs exact "
         f"{exact:.4e}, ratio {damping / exact:.3f} (threshold {TOL_DAMPING}); at dt/2 "
         f"{half:.4e} ({steps_half} steps), change {change:.3f} (threshold {TOL_DAMPING_DT})"
+    )
+    assert abs(damping / exact - 1.0) <= TOL_DAMPING
+    assert change <= TOL_DAMPING_DT
+
+
+#: the semi-discrete drag's excess damping falls at least as h^2 per doubling of the resolution
+SEMI_DISCRETE_FALL = 4.0
+#: the implicit rate at 64 per wavelength approaches the semi-discrete one as dt shrinks: its
+#: distance to it at Courant 0.0375 at most half of that at 0.3 (a time error of first order
+#: would give 8x; at dt >> t_s it saturates)
+TOL_APPROACH = 0.5
+
+
+def test_dustywave_k1000_over_damping_is_spatial():
+    """The two-fluid drag with dt < t_s (explicit, no time error left) damps the K = 1000 mode
+    2.29x at 64 per wavelength and 1.08x at 128: an excess that falls at fourth order (at least
+    second is asserted), the double-hump pair drag's own where h > c_s t_s (LP12a). The implicit
+    scheme at 64 per wavelength approaches this semi-discrete rate as dt shrinks, so its
+    distance from the exact mode at 64 is not a splitting error (an ashfall bar; problems.md
+    4.4)."""
+    coarse, exact, _ = _damping(0.3, 64, "explicit")
+    fine, _, _ = _damping(0.3, 128, "explicit")
+    fall = (coarse / exact - 1.0) / (fine / exact - 1.0)
+    implicit = {c: _damping(c)[0] for c in (0.3, 0.0375)}
+    approach = abs(implicit[0.0375] - coarse) / abs(implicit[0.3] - coarse)
+    print(
+        f"K=1000 semi-discrete damping / exact: 64/wavelength {coarse / exact:.4f}, 128 "
+        f"{fine / exact:.4f}, excess falls {fall:.1f}x (threshold {SEMI_DISCRETE_FALL:g}); "
+        f"implicit at 64: {implicit[0.3] / exact:.3f} (Courant 0.3), {implicit[0.0375] / exact:.3f}"
+        f" (0.0375), distance to the semi-discrete rate shrinks to {approach:.2f} of itself "
+        f"(threshold {TOL_APPROACH})"
+    )
+    assert coarse > implicit[0.0375] > implicit[0.3] > exact
+    assert fall >= SEMI_DISCRETE_FALL
+    assert approach <= TOL_APPROACH
+
+
+def test_dustywave_k1000_bars_met_where_resolved():
+    """At 128 per wavelength (h/(c_s t_s) = 16) the damping-rate bars hold: within 25% of the
+    exact mode and within 10% of the rate at half the time step."""
+    damping, exact, steps = _damping(0.3, 128)
+    half, _, _ = _damping(0.15, 128)
+    change = abs(half / damping - 1.0)
+    print(
+        f"dustywave two-fluid K=1000 128/wavelength: ratio {damping / exact:.4f} ({steps} "
+        f"steps, threshold {TOL_DAMPING}), change at dt/2 {change:.4f} (threshold "
+        f"{TOL_DAMPING_DT})"
     )
     assert abs(damping / exact - 1.0) <= TOL_DAMPING
     assert change <= TOL_DAMPING_DT

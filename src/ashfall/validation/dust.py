@@ -601,7 +601,9 @@ def _tva_rows(out_dir):
             change = abs(half / fit.damping - 1.0)
             cause = (
                 "the pair drag's own over-damping where h > c_s t_s (LP12a, h/(c_s t_s) = 31): "
-                "it grows as dt shrinks, so it is not the split's; gone at 128/wavelength"
+                "the semi-discrete scheme (explicit drag, dt < t_s) damps 2.29x here, and the "
+                "implicit rate grows towards it as dt shrinks, so the error is spatial, not the "
+                "split's; it falls at fourth order, to 1.08x at 128 and 1.005x at 256/wavelength"
             )
             rows.append(
                 (
@@ -650,7 +652,45 @@ def _tva_rows(out_dir):
                     "",
                 )
             )
+            rows.append(_semi_discrete_damping_row(K, damping, frequency))
     return rows
+
+
+#: the semi-discrete two-fluid drag's excess damping (explicit drag at dt < t_s, no time
+#: error left) falls at least as h^2 (4x per doubling of the resolution), and is within 2% of
+#: the exact mode at 256 per wavelength (the dustywave bar)
+SEMI_DISCRETE_FALL = 4.0
+SEMI_DISCRETE_FINE = 0.02
+
+
+def _semi_discrete_damping_row(K, damping, frequency):
+    """The two-fluid dustywave damping with the drag explicit at dt <= drag_factor t_s, at 64,
+    128 and 256 per wavelength: the spatial discretisation's own damping, which the implicit
+    scheme approaches as dt shrinks (problems.md 4.4)."""
+    t0 = time.perf_counter()
+    ratios = []
+    for nx in (64, 128, 256):
+        _, times, amplitudes = run_dustywave_mode(
+            {
+                "method": "twofluid",
+                "drag_coefficient": K,
+                "nx": nx,
+                "tmax": 2.0,
+                "dust_two_fluid.integrator": "explicit",
+            }
+        )
+        ratios.append(fit_damped_mode(times, amplitudes, damping, frequency).damping / damping)
+    excess = [abs(r - 1.0) for r in ratios]
+    falls = [excess[i] / excess[i + 1] for i in range(2)]
+    return (
+        f"dustywave two-fluid K={K:g} semi-discrete damping (explicit drag, dt < t_s) at 64, "
+        "128, 256/wavelength: Gamma/Gamma_exact; fall of the excess per doubling",
+        f"{ratios[0]:.3f}, {ratios[1]:.3f}, {ratios[2]:.4f}; {falls[0]:.1f}x, {falls[1]:.1f}x",
+        f"falls >= {SEMI_DISCRETE_FALL:g}x, within {SEMI_DISCRETE_FINE:.0%} at 256",
+        bool(min(falls) >= SEMI_DISCRETE_FALL and excess[2] <= SEMI_DISCRETE_FINE),
+        f"{time.perf_counter() - t0:.0f} s",
+        "",
+    )
 
 
 # --------------------------------------------------------------------------------------------
