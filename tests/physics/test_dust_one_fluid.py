@@ -297,37 +297,27 @@ def _energy_run(method, K, nx=ENERGY_NX):
 
 
 @pytest.mark.parametrize(
-    "method, K",
+    "method, K, nx",
     [
-        ("onefluid", 100.0),
-        ("onefluid", 10.0),
-        ("tva", 100.0),
-        pytest.param(
-            "onefluid",
-            1.0,
-            marks=pytest.mark.xfail(
-                strict=True,
-                raises=FloatingPointError,
-                reason=(
-                    "K = 1 (t_s = 0.5 > t_max, |dv| ~ v): the full scheme's eps, carried "
-                    "across the initial 8:1 step of the dust density with no dissipation, "
-                    "reaches 1 at the contact (clipped there, next to eps = 0.003) and du/dt "
-                    "turns NaN at t = 0.093 (t = 0.065 before the energy terms), with dt of 1/6 "
-                    "of the drift limit too; K = 10 fails the same way at 128 and 256 in the "
-                    "left state (t = 0.116, 0.026; before the energy terms 0.024 at 256)"
-                ),
-            ),
-        ),
+        ("onefluid", 100.0, ENERGY_NX),
+        ("onefluid", 10.0, ENERGY_NX),
+        ("onefluid", 1.0, ENERGY_NX),
+        # 128 in the left state: without the dissipation of eqs. O13-O15 eps reached 1 at the
+        # contact and the run stopped at t = 0.026
+        ("onefluid", 10.0, 2 * ENERGY_NX),
+        ("tva", 100.0, ENERGY_NX),
     ],
 )
-def test_dustyshock_energy_conserved(method, K):
+def test_dustyshock_energy_conserved(method, K, nx):
     """Total energy (kinetic + thermal of the mixture + eps (1-eps) dv^2/2 in the full scheme,
     eq. O12) of the adiabatic dustyshock drifts by <= 1e-3 over the run, with no clip of eps.
-    At this size (64 in the left state); K = 10 runs here but not at 128 or 256 in the left
-    state (see the K = 1 case), K = 100 and the TVA run at 256 too (make validate)."""
-    worst, clips, sim = _energy_run(method, K)
+    K = 1 (t_s = 0.5 > t_max, |dv| ~ v) and K = 10 need the full scheme's artificial
+    dissipation at the jumps of dv (eqs. O13-O15): without it eps, carried across the initial
+    8:1 step of the dust density, reaches 1 at the contact and du/dt turns NaN (K = 1:
+    t = 0.093). K = 100 and the TVA run at 256 in the left state too (make validate)."""
+    worst, clips, sim = _energy_run(method, K, nx)
     print(
-        f"adiabatic dustyshock {method} K={K:g}, {ENERGY_NX // 2} in the left state, "
+        f"adiabatic dustyshock {method} K={K:g}, {nx // 2} in the left state, "
         f"{sim.step_count} steps: max |E/E0 - 1| {worst:.2e} (threshold {TOL_ENERGY_DRIFT:g}); "
         f"eps clips {clips}"
     )
@@ -337,10 +327,12 @@ def test_dustyshock_energy_conserved(method, K):
 
 def test_energy_terms_pair_exactly():
     """The spatial discretisation conserves the total energy: at one evaluation of an
-    adiabatic dustyshock with a relative flow, sum m [v.a + eps (1-eps) dv.S + (1-eps) du/dt
-    - u deps/dt] vanishes to round-off (with the drag heating, which the end-of-step update
-    takes from the kinetic energy of dv exactly, left out of both). The sum runs over every
-    particle, the resting boundary particles too: the pair terms cancel over the whole set."""
+    adiabatic dustyshock with a relative flow, sum m [v.a + eps (1-eps) dv.S
+    + (1-2 eps) dv^2/2 deps/dt + (1-eps) du/dt - u deps/dt] vanishes to round-off (with the
+    drag heating, which the end-of-step update takes from the kinetic energy of dv exactly,
+    left out of both; S and deps/dt include the artificial dissipation of eqs. O13-O14). The
+    sum runs over every particle, the resting boundary particles too: the pair terms cancel
+    over the whole set."""
     sim = Simulation(
         resolve_config(
             "dustyshock", progress=False, method="onefluid", drag_coefficient=10.0, nx=64
@@ -360,6 +352,7 @@ def test_energy_terms_pair_exactly():
     rates = (
         np.einsum("ij,ij->i", s.v, d.a)
         + eps * (1.0 - eps) * np.einsum("ij,ij->i", dv, source)
+        + 0.5 * (1.0 - 2.0 * eps) * np.sum(dv**2, axis=1) * s["dust_mass_rate"] / m
         + (1.0 - eps) * d.dudt
         - s.u * s["dust_mass_rate"] / m
     )
@@ -367,6 +360,55 @@ def test_energy_terms_pair_exactly():
     scale = float(np.sum(m * (1.0 - eps) * np.abs(d.dudt)))
     print(f"energy rate of the pair terms {total:.2e} of {scale:.2e} (threshold 1e-12 of it)")
     assert abs(total) <= 1e-12 * scale
+
+
+# the dissipation's share of the heating at the evaluation of the sibling test: it must be
+# doing something there for the pairing to mean anything
+MIN_DISSIPATION_SHARE = 1e-3
+
+
+def test_dissipation_pairs_exactly():
+    """The artificial dissipation alone (eqs. O13-O15) at one evaluation of an adiabatic
+    dustyshock at K = 1 (jumps of dv of order v): it conserves the dust mass
+    (sum m deps/dt = 0) and the total energy (sum m [eps (1-eps) dv.(d dv/dt)
+    + (1-2 eps) dv^2/2 deps/dt + (1-eps) du/dt - u deps/dt] = 0) to round-off, and it removes
+    kinetic energy of dv (the dv viscosity's sum is negative)."""
+    sim = Simulation(
+        resolve_config("dustyshock", progress=False, method="onefluid", drag_coefficient=1.0, nx=64)
+    )
+    for _ in range(10):
+        sim.step(sim.dt)
+        sim.dt = sim.timestep()
+    module = _one_fluid(sim)
+    module._dt_hint = 0.0  # the terms with the stored dv, the one read below
+    sim.compute_derivatives()
+    s = sim.state
+    ddv, _, mass_rate, dudt = module.dissipation(s, sim.nbrs, sim.box)
+    eps = s["dust_fraction_s"] ** 2 / (1.0 + s["dust_fraction_s"] ** 2)
+    dv = s["dust_velocity_difference"]
+    m = s.m
+    kinetic = float(np.sum(m * eps * (1.0 - eps) * np.einsum("ij,ij->i", dv, ddv)))
+    rates = (
+        eps * (1.0 - eps) * np.einsum("ij,ij->i", dv, ddv)
+        + 0.5 * (1.0 - 2.0 * eps) * np.sum(dv**2, axis=1) * mass_rate / m
+        + (1.0 - eps) * dudt
+        - s.u * mass_rate / m
+    )
+    total = float(np.sum(m * rates))
+    scale = float(np.sum(m * (1.0 - eps) * np.abs(dudt)))
+    hydro_scale = float(np.sum(m * (1.0 - eps) * np.abs(sim.derivs.dudt)))
+    dust_mass = float(np.sum(mass_rate))
+    dust_scale = float(np.sum(np.abs(mass_rate)))
+    print(
+        f"dissipation at K=1: energy rate {total:.2e} of {scale:.2e} (threshold 1e-12 of it), "
+        f"dust mass rate {dust_mass:.2e} of {dust_scale:.2e}, dv kinetic rate {kinetic:.2e}, "
+        f"heating share {scale / hydro_scale:.2e} of the whole du/dt (at least "
+        f"{MIN_DISSIPATION_SHARE:g})"
+    )
+    assert scale >= MIN_DISSIPATION_SHARE * hydro_scale
+    assert abs(total) <= 1e-12 * scale
+    assert abs(dust_mass) <= 1e-12 * dust_scale
+    assert kinetic < 0.0
 
 
 def test_one_fluid_matches_two_fluid_shock(run_setup):

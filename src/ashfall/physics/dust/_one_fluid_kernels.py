@@ -4,7 +4,7 @@ Every particle carries the mixture (total density rho, barycentric velocity v, d
 eps = s^2/(1 + s^2), v_d - v_g); each ``prange`` iteration writes only row ``a``. The dust
 fraction fluxes carry the factor s_a s_b, so the pair terms of m eps are antisymmetric (dust
 mass conserved) and vanish where a particle has no dust (Ballabio et al. 2018, MNRAS 477,
-2766). Equation numbers are those of docs/dust.md (O1-O12).
+2766). Equation numbers are those of docs/dust.md (O1-O15).
 """
 
 from __future__ import annotations
@@ -330,3 +330,116 @@ def correct_dust_fraction_kernel(active, m, eps_old, rate_old, rate_new, dt, eps
         eps_out[a] = e
         s_out[a] = s_from_dust_fraction(e)
     return clipped
+
+
+@njit(parallel=True, cache=True)
+def dissipation_kernel(
+    phase,
+    x,
+    m,
+    rho,
+    h,
+    s,
+    eps,
+    u,
+    delta_v,
+    indptr,
+    indices,
+    period,
+    kid,
+    ndim,
+    alpha_dv,
+    alpha_eps,
+    ddv_dt,
+    ds_dt,
+    dust_mass_rate,
+    dudt,
+):
+    """Artificial dissipation of the full scheme at jumps of v_d - v_g (eqs. O13-O15).
+
+    Pair coefficient (F the kernel's radial gradient, negative; Fbar and rhobar the pair means)
+      q_ab = -m_b alpha v_sig,ab Fbar_ab/rhobar_ab,  v_sig,ab = |(dv_a - dv_b) . rhat_ab|,
+    a signal speed that is the jump of dv itself, so the terms are second order in a smooth
+    flow. Relative velocity (eq. O13; the dv viscosity of Laibe & Price 2014b with their mean
+    eps replaced by the harmonic mean mu_ab of mu = eps (1 - eps), so that a nearly dust-free
+    particle is not driven harder than its neighbour):
+      mu_a d dv_a/dt = alpha_dv sum_b q_ab mu_ab (dv_b - dv_a).
+    Dust fraction (eq. O14; the eps diffusion of Laibe & Price 2014b with weight
+    g_ab = 4 s_a s_b/(s_a + s_b)^2, which vanishes where either particle has no dust, so that
+    ds/dt stays finite):
+      d eps_a/dt = alpha_eps sum_b q_ab g_ab (eps_b - eps_a).
+    Heating of the gas (eq. O15), what makes sum m [eps (1 - eps) dv^2/2 + (1 - eps) u] pair
+    exactly:
+      (1 - eps_a) du_a/dt = (alpha_dv/2) sum_b q_ab mu_ab |dv_a - dv_b|^2
+                            + (alpha_eps/2) sum_b q_ab g_ab (eps_b - eps_a)(u_a - u_b).
+    ``ddv_dt`` is d dv/dt, ``ds_dt`` ds/dt, ``dust_mass_rate`` m d eps/dt (antisymmetric pair
+    terms), ``dudt`` du/dt per unit gas mass.
+    """
+    n = x.shape[0]
+    radius = RADII[kid]
+    norm = NORMS[kid, ndim - 1]
+    for a in prange(n):
+        ax = 0.0
+        ay = 0.0
+        az = 0.0
+        rate = 0.0
+        heat = 0.0
+        if phase[a] == 0:
+            ha = h[a]
+            one_minus_a = 1.0 - eps[a]
+            mu_a = eps[a] * one_minus_a
+            s_a = s[a]
+            for k in range(indptr[a], indptr[a + 1]):
+                b = indices[k]
+                if phase[b] != 0:
+                    continue
+                dx, dy, dz, r2 = separation(x, a, b, period)
+                if r2 == 0.0:
+                    continue
+                r = math.sqrt(r2)
+                hb = h[b]
+                qa = r / ha
+                qb = r / hb
+                if qa >= radius and qb >= radius:
+                    continue
+                _, dfa = kernel_shape(qa, kid, ndim)
+                _, dfb = kernel_shape(qb, kid, ndim)
+                fbar = 0.5 * norm * (dfa / ha ** (ndim + 1) + dfb / hb ** (ndim + 1))
+                r_inv = 1.0 / r
+                ddx = delta_v[a, 0] - delta_v[b, 0]
+                ddy = delta_v[a, 1] - delta_v[b, 1]
+                ddz = delta_v[a, 2] - delta_v[b, 2]
+                v_sig = abs((ddx * dx + ddy * dy + ddz * dz) * r_inv)
+                if v_sig == 0.0:
+                    continue
+                q = -m[b] * v_sig * fbar / (0.5 * (rho[a] + rho[b]))
+                mu_b = eps[b] * (1.0 - eps[b])
+                if alpha_dv > 0.0 and mu_a > 0.0 and mu_b > 0.0:
+                    c = alpha_dv * q * 2.0 * mu_a * mu_b / (mu_a + mu_b)
+                    ax -= c * ddx
+                    ay -= c * ddy
+                    az -= c * ddz
+                    heat += 0.5 * c * (ddx * ddx + ddy * ddy + ddz * ddz)
+                s_b = s[b]
+                if alpha_eps > 0.0 and s_b > 0.0:
+                    # the pair term of d eps_a/dt divided by s_a
+                    pair = alpha_eps * q * 4.0 * s_b / ((s_a + s_b) ** 2) * (eps[b] - eps[a])
+                    rate += pair
+                    heat += 0.5 * s_a * pair * (u[a] - u[b])
+            # the kinetic energy of dv at fixed dv changes with eps as (1 - 2 eps) dv^2/2
+            dv2_a = delta_v[a, 0] ** 2 + delta_v[a, 1] ** 2 + delta_v[a, 2] ** 2
+            heat -= 0.5 * (1.0 - 2.0 * eps[a]) * dv2_a * s_a * rate
+            if mu_a > 0.0:
+                ax /= mu_a
+                ay /= mu_a
+                az /= mu_a
+            ds_dt[a] = 0.5 * rate / (one_minus_a * one_minus_a)
+            dust_mass_rate[a] = m[a] * s_a * rate
+            dudt[a] = heat / one_minus_a
+        else:
+            ds_dt[a] = 0.0
+            dust_mass_rate[a] = 0.0
+            dudt[a] = 0.0
+        ddv_dt[a, 0] = ax
+        ddv_dt[a, 1] = ay
+        ddv_dt[a, 2] = az

@@ -13,8 +13,13 @@ relative velocity dv = v_d - v_g. Two schemes (``scheme``):
   over (1 - eps), the work of the relative flow, the advection of u, the drag heating) and
   the work of the viscous force on the relative flow. Dropped, as second order in dv (as
   Tsukamoto et al. 2021 do): the anisotropic stress -(1/rho) div(eps (1-eps) rho dv dv) in
-  the momentum equation, -(dv.grad)v and grad((2 eps - 1) dv^2)/2 in d dv/dt, and the energy
-  they exchange (the ((1 - 2 eps) dv^2/2) d eps/dt part of the kinetic energy of dv). dv is
+  the momentum equation, -(dv.grad)v and grad((2 eps - 1) dv^2)/2 in d dv/dt; the energy
+  they would exchange with the kinetic energy of dv, ((1 - 2 eps) dv^2/2) d eps/dt, goes to
+  the gas instead (eq. O5e), so that the total stays exact. At jumps of dv an
+  artificial viscosity on dv and diffusion of eps, with their heating (eqs. O13-O15, after
+  Laibe & Price 2014b; ``relative_viscosity``, ``fraction_diffusion``), keep eps from piling up
+  to 1 at a contact crossed by a large relative flow; their signal speed is the jump of dv,
+  so they are second order in a smooth flow. dv is
   advanced by an exponential integrator after each step (:meth:`OneFluidDust.implicit_update`),
   so the drag sets no time-step limit and gives the terminal velocity for t_s << dt;
 * ``tva`` -- PL15: dv = t_s grad P_g/rho_g is not evolved; eps diffuses (eq. O9), with the
@@ -117,7 +122,8 @@ DV_SOURCE_OLD = FieldSpec(
 
 @dataclass(frozen=True)
 class OneFluidDustParams(DragParams):
-    """Drag law (the fields of DragParams), scheme and time-step factors of the one-fluid dust
+    """Drag law (the fields of DragParams), scheme, time-step factors and the full scheme's
+    artificial dissipation coefficients (docs/dust.md eqs. O13-O15) of the one-fluid dust
     (config section ``[dust_one_fluid]``)."""
 
     scheme: str = param(
@@ -134,6 +140,20 @@ class OneFluidDustParams(DragParams):
     )
     drift_factor: float = param(
         0.3, "full: dt <= drift_factor h/|v_d - v_g|", lo=0.0, hi=1.0, lo_open=True
+    )
+    relative_viscosity: float = param(
+        1.0,
+        "full: alpha of the artificial viscosity on v_d - v_g at its jumps (docs/dust.md eq. "
+        "O13, after Laibe & Price 2014b); 0 switches it off",
+        lo=0.0,
+        hi=10.0,
+    )
+    fraction_diffusion: float = param(
+        10.0,
+        "full: alpha of the artificial diffusion of eps at jumps of v_d - v_g (docs/dust.md "
+        "eq. O14, after Laibe & Price 2014b); 0 switches it off",
+        lo=0.0,
+        hi=100.0,
     )
     freeze_gas: bool = param(
         False,
@@ -308,6 +328,47 @@ class OneFluidDust(DustScheme):
         )
         return ds_dt, dust_mass_rate, grad_p, pressure_accel, dudt_dust
 
+    def dissipation(self, state, nbrs, box, delta_v=None):
+        """The full scheme's artificial dissipation at jumps of v_d - v_g (eqs. O13-O15).
+
+        Returns
+        -------
+        ddv_dt : ndarray (n, 3)
+            added to d(v_d - v_g)/dt (eq. O13).
+        ds_dt, dust_mass_rate : ndarray (n,)
+            the diffusion of eps (eq. O14), antisymmetric in m d(eps)/dt.
+        dudt : ndarray (n,)
+            the heating that keeps the total energy (eq. O15), per unit gas mass.
+        """
+        n = state.n
+        ddv_dt = np.empty((n, 3))
+        ds_dt = np.empty(n)
+        dust_mass_rate = np.empty(n)
+        dudt = np.empty(n)
+        _kernels.dissipation_kernel(
+            state.phase(),
+            state.x,
+            state.m,
+            state.rho,
+            state.h,
+            state["dust_fraction_s"],
+            _eps_of_s(state["dust_fraction_s"]),
+            state.u,
+            state["dust_velocity_difference"] if delta_v is None else delta_v,
+            nbrs.indptr,
+            nbrs.indices,
+            box.period_array(),
+            self.kernel.kid,
+            self.ndim,
+            float(self.params.relative_viscosity),
+            float(self.params.fraction_diffusion),
+            ddv_dt,
+            ds_dt,
+            dust_mass_rate,
+            dudt,
+        )
+        return ddv_dt, ds_dt, dust_mass_rate, dudt
+
     def compute_derivatives(self, state, nbrs, box, derivs):
         if not self.params.active:
             return
@@ -338,6 +399,26 @@ class OneFluidDust(DustScheme):
         ds_dt, dust_mass_rate, grad_p, pressure_accel, dudt_dust = self.dust_rates(
             state, nbrs, box, delta_v
         )
+        if not self.tva:
+            # the kinetic energy of dv, eps (1 - eps) dv^2/2, changes with eps at fixed dv by
+            # (1 - 2 eps) dv^2/2 per unit deps; the dv terms that would carry it are dropped
+            # (second order in dv), so the gas takes it (eq. O5e): the total stays exact
+            dv_used = state["dust_velocity_difference"] if delta_v is None else delta_v
+            dv2 = np.sum(dv_used**2, axis=1)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                dudt_dust -= np.where(
+                    gas,
+                    0.5 * (1.0 - 2.0 * eps) * dv2 * (dust_mass_rate / state.m) / one_minus,
+                    0.0,
+                )
+        if not self.tva and (
+            self.params.relative_viscosity > 0.0 or self.params.fraction_diffusion > 0.0
+        ):
+            ddv_diss, ds_diss, rate_diss, dudt_diss = self.dissipation(state, nbrs, box, delta_v)
+            source += ddv_diss
+            ds_dt += ds_diss
+            dust_mass_rate += rate_diss
+            dudt_dust += dudt_diss
         if not self.tva:
             # the viscous part of hydro's force, which the source above also puts on the gas
             # alone: its work on the relative flow, eps dv . a_visc per unit mixture mass, is
