@@ -742,9 +742,10 @@ def one_fluid_energy_rows(out_dir) -> list:
                 "",
             )
             if method == "onefluid" and K <= 10.0:
-                # measured: at K <= 10 the full scheme carries eps across the 8:1 jump in dust
-                # density with |dv| ~ v, undamped, until eps reaches 1 (docs/dust.md, one-fluid)
-                row += ("eps reaches 1 at the contact (|dv| ~ v, no dissipation of eps, dv)",)
+                # measured without the dissipation of eqs. O13-O15 (with it these runs go to
+                # t = 0.2): the full scheme carried eps across the 8:1 jump in dust density
+                # with |dv| ~ v until eps reached 1 (docs/dust.md, one-fluid)
+                row += ("eps reaches 1 at the contact (|dv| ~ v, dissipation too weak)",)
             rows.append(row)
             continue
         rows.append(
