@@ -7,13 +7,14 @@ from pathlib import Path
 from ashfall.config import resolve_config
 from ashfall.io.log import ConservationLog
 from ashfall.io.progress import ProgressBar
+from ashfall.io.rundir import LOG_NAME, OutputDir
 from ashfall.io.snapshot import read_restart
 from ashfall.simulation import Simulation
 
-LOG_NAME = "conserved.log"
+__all__ = ["LOG_NAME", "run", "run_from_cli"]
 
 
-def run(setup, out=None, *, overrides=(), restart=None, **params) -> Simulation:
+def run(setup, out=None, *, overrides=(), restart=None, overwrite=False, **params) -> Simulation:
     """Run a setup to its end and return the Simulation.
 
     Parameters
@@ -27,6 +28,11 @@ def run(setup, out=None, *, overrides=(), restart=None, **params) -> Simulation:
         ``"KEY=VALUE"`` strings, as ``--set`` on the command line.
     restart : str or path, optional
         A snapshot to continue from; the run then reproduces the uninterrupted one bitwise.
+        Into the snapshot's own folder it continues that run, numbering on.
+    overwrite : bool
+        Replace a run found in ``out`` (its snapshots and log are removed once this run's
+        first snapshot is written). Without it, a folder that holds another run's snapshots
+        is refused.
     **params
         Parameter values (``nx=256``, ``rho="1e-7 g/cm^3"``, ``**{"hydro.alpha": 0.5}``).
 
@@ -34,31 +40,50 @@ def run(setup, out=None, *, overrides=(), restart=None, **params) -> Simulation:
     ------
     ashfall.config.ConfigError
         On bad parameters, before any work is done.
+    ashfall.io.rundir.OutputDirError
+        Before any work, when ``out`` cannot be created, holds another run's snapshots
+        (without ``overwrite``), or is in use by a run that is still going.
+    ashfall.io.rundir.WriteFailed
+        When the system refuses a write; the run stops there, what was written is intact
+        and ``err.last_complete`` is the snapshot to restart from.
     """
     if restart is not None:
         data = read_restart(restart)
         stored = {key.replace(":", ".", 1): value for key, value in data["params"].items()}
         stored.update(params)
         config = resolve_config(data["setup_name"], overrides, **stored)
-        sim = Simulation(config, restart=data)
     else:
+        data = None
         config = resolve_config(setup, overrides, **params)
-        sim = Simulation(config)
-    progress = ProgressBar(sim.tmax, t0=sim.time) if sim.run_params.progress else None
-    if out is None:
-        return sim.run(None, progress=progress)
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    with ConservationLog(out / LOG_NAME, sim.units, append=restart is not None) as log:
-        if restart is None:
-            log.write(sim)
-        sim.run(out, progress=progress, log=log)
+    # the output folder is claimed before any work: refused folders cost nothing
+    outdir = None
+    if out is not None:
+        outdir = OutputDir(out, overwrite=overwrite, restart=restart).claim()
+    try:
+        sim = Simulation(config, restart=data)
+        if restart is not None:
+            sim.last_snapshot = Path(restart)
+        progress = ProgressBar(sim.tmax, t0=sim.time) if sim.run_params.progress else None
+        if outdir is None:
+            return sim.run(None, progress=progress)
+        with ConservationLog(outdir.log_path, sim.units, append=outdir.log_append) as log:
+            if not outdir.log_append:
+                log.write(sim)
+            sim.run(
+                outdir.path,
+                progress=progress,
+                log=log,
+                on_snapshot=lambda path: outdir.snapshot_written(path, log),
+            )
+    finally:
+        if outdir is not None:
+            outdir.release()
     return sim
 
 
-def run_from_cli(setup, overrides, out, restart) -> Simulation:
+def run_from_cli(setup, overrides, out, restart, overwrite=False) -> Simulation:
     """``ashfall run``: the command line's run, with its output folder defaulting to the setup's
-    name."""
+    name (or, for a restart, the snapshot's folder)."""
     if out is None:
         out = Path(str(setup)).stem if restart is None else Path(restart).parent
-    return run(setup, out, overrides=overrides, restart=restart)
+    return run(setup, out, overrides=overrides, restart=restart, overwrite=overwrite)

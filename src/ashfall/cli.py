@@ -2,7 +2,7 @@
 
 ::
 
-    ashfall run SETUP [--set KEY=VALUE]... [--out DIR] [--restart SNAPSHOT]
+    ashfall run SETUP [--set KEY=VALUE]... [--out DIR] [--restart SNAPSHOT] [--overwrite]
     ashfall setups [NAME]
     ashfall plot SNAPSHOT_OR_DIR [--field NAME]... [--out DIR]
     ashfall info SNAPSHOT
@@ -10,13 +10,21 @@
 
 Bad input (an unknown setup or parameter, a value out of range, a missing or unreadable file)
 gives a one-line ``ashfall: error: ...`` on stderr and exit status 2, before anything is
-computed or written.
+computed or written. So does an output directory that holds another run's snapshots (unless
+``--overwrite`` or a ``--restart`` from one of them), that is in use by a running run, or that
+cannot be created.
+
+A write the system refuses (a snapshot, the log, a Phantom export, a plot: no space, file size
+limit, permissions) gives a one-line error naming the file and the reason, exit status 4; a run
+stops there, keeps what it had written and prints the ``--restart`` that goes on from its last
+complete snapshot.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+import warnings
 from pathlib import Path
 
 from ashfall.config.loader import (
@@ -28,12 +36,15 @@ from ashfall.config.loader import (
 )
 from ashfall.config.spec import allowed_range
 from ashfall.io.phantom import PhantomExportError, write_phantom_dump
+from ashfall.io.rundir import OutputDirError, WriteFailed, write_failed
 from ashfall.io.snapshot import SnapshotError, UnknownFieldError, load, snapshots
 from ashfall.registry import LookupFailed
 
 EXIT_BAD_INPUT = 2
 #: A run stopped by the NaN/inf guard.
 EXIT_NON_FINITE = 3
+#: A write refused by the system (no space, file size limit, permissions).
+EXIT_WRITE_FAILED = 4
 
 
 class _BadInputError(Exception):
@@ -57,7 +68,17 @@ def _parser() -> argparse.ArgumentParser:
         help="override a parameter (repeatable); KEY is nx, tmax, hydro.alpha, ...",
     )
     r.add_argument("--out", metavar="DIR", help="output directory (default: named after the setup)")
-    r.add_argument("--restart", metavar="SNAPSHOT", help="continue from a snapshot")
+    r.add_argument(
+        "--restart",
+        metavar="SNAPSHOT",
+        help="continue from a snapshot (in its own directory: continue that run, numbering on)",
+    )
+    r.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace the run found in the output directory (its files are removed once this "
+        "run's first snapshot is written)",
+    )
 
     s = sub.add_parser("setups", help="list setups, or one setup's parameters")
     s.add_argument("name", nargs="?", metavar="NAME")
@@ -105,8 +126,14 @@ def main(argv=None) -> int:
         return int(stop.code or 0)
     commands = {"run": _run, "setups": _setups, "plot": _plot, "info": _info, "convert": _convert}
     try:
-        return commands[args.command](args)
+        with warnings.catch_warnings():
+            warnings.showwarning = _show_warning
+            return commands[args.command](args)
+    except WriteFailed as err:
+        print(f"ashfall: error: {_one_line(err)}", file=sys.stderr)
+        return EXIT_WRITE_FAILED
     except (
+        OutputDirError,
         ConfigError,
         LookupFailed,
         SnapshotError,
@@ -118,6 +145,10 @@ def main(argv=None) -> int:
         return EXIT_BAD_INPUT
     except BrokenPipeError:  # `ashfall info ... | head`
         return 0
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None):
+    print(f"ashfall: warning: {_one_line(message)}", file=sys.stderr)
 
 
 def _one_line(err: BaseException) -> str:
@@ -148,10 +179,27 @@ def _run(args) -> int:
     from ashfall.simulation import NonFiniteError
 
     try:
-        sim = api.run_from_cli(args.setup, list(args.overrides), args.out, restart)
+        sim = api.run_from_cli(
+            args.setup, list(args.overrides), args.out, restart, overwrite=args.overwrite
+        )
     except NonFiniteError as err:
         print(f"ashfall: stopped: {_one_line(err)}", file=sys.stderr)
         return EXIT_NON_FINITE
+    except WriteFailed as err:
+        where = f" at t = {err.time:.6g} (step {err.step})" if err.time is not None else ""
+        if err.last_complete is not None:
+            way = (
+                f"{err.last_complete} is the last complete snapshot: once there is room, go on "
+                f"with ashfall run {args.setup} --restart {err.last_complete}"
+            )
+        else:
+            way = "no snapshot was completed: once there is room, run it again"
+        print(
+            f"ashfall: error: {_one_line(err)}; the run stopped{where}, the files written "
+            f"before are intact; {way}",
+            file=sys.stderr,
+        )
+        return EXIT_WRITE_FAILED
     if sim.stopped_by_signal:
         print(
             f"ashfall: stopped by a signal at t = {sim.time:.6g} (step {sim.step_count}); "
@@ -252,7 +300,14 @@ def _plot(args) -> int:
         for field in args.fields or ():
             snap[field]
     for snap in snaps:
-        for png in plot_snapshot(snap, args.fields, args.out):
+        try:
+            pngs = plot_snapshot(snap, args.fields, args.out)
+        except OSError as err:
+            if isinstance(err, WriteFailed):
+                raise
+            target = getattr(err, "filename", None) or args.out or snap.path.parent
+            raise write_failed(target, err) from None
+        for png in pngs:
             print(png)
     return 0
 

@@ -57,6 +57,12 @@ def setup(name: str):
     return _SETUPS[name]
 
 
+def physics_modules() -> dict:
+    """Every registered physics module, name -> class, sorted by name."""
+    _load_builtin()
+    return dict(sorted(_PHYSICS.items()))
+
+
 def setups() -> dict:
     _load_builtin()
     return dict(sorted(_SETUPS.items()))

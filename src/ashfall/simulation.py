@@ -110,6 +110,9 @@ class Simulation:
         self.density_iterations = 0
         self._stop_requested = False
         self.stopped_by_signal = False
+        #: the last complete snapshot of this run (the restart file before the first write)
+        self.last_snapshot: Path | None = None
+        self._on_snapshot = None
         if rp.threads > 0:
             numba.set_num_threads(rp.threads)
         if restart is None:
@@ -275,14 +278,25 @@ class Simulation:
                 )
 
     # --- the main loop ----------------------------------------------------------------------
-    def run(self, out: str | Path | None = None, *, progress=None, log=None) -> Simulation:
-        """Integrate to tmax, writing snapshots every dtout into ``out``."""
+    def run(
+        self, out: str | Path | None = None, *, progress=None, log=None, on_snapshot=None
+    ) -> Simulation:
+        """Integrate to tmax, writing snapshots every dtout into ``out``.
+
+        ``on_snapshot(path)`` is called after each complete snapshot. A write the system
+        refuses (snapshot or log) stops the run there with
+        :class:`~ashfall.io.rundir.WriteFailed`, which carries the last complete snapshot
+        (``last_complete``), the point to restart from; the files written before are intact.
+        """
+        from ashfall.io.rundir import WriteFailed
+
         write_snapshot = None
         out = Path(out) if out is not None else None
         if out is not None:
             from ashfall.io.snapshot import write_snapshot
 
             out.mkdir(parents=True, exist_ok=True)
+        self._on_snapshot = on_snapshot
         rp = self.run_params
         handlers = _install_stop_handlers(self)
         try:
@@ -302,6 +316,10 @@ class Simulation:
             # whatever ended the run (tmax, max_steps, a signal), its last state is on disk
             if out is not None and not self._just_wrote:
                 self._write(out, write_snapshot)
+        except WriteFailed as err:
+            err.last_complete = self.last_snapshot
+            err.time, err.step = self.time, self.step_count
+            raise
         finally:
             _restore_handlers(handlers)
             if progress is not None:
@@ -326,7 +344,10 @@ class Simulation:
         path = Path(out) / f"snapshot_{self.snapshot_index:04d}.hdf5"
         self.snapshot_index += 1
         write_snapshot(path, self)
+        self.last_snapshot = path
         self._just_wrote = True
+        if self._on_snapshot is not None:
+            self._on_snapshot(path)
 
     # --- restart ----------------------------------------------------------------------------
     def _load_restart(self, data: dict) -> None:

@@ -205,7 +205,7 @@ def fake_api(monkeypatch):
     calls = []
     module = types.ModuleType("ashfall.api")
 
-    def run_from_cli(setup, overrides, out, restart):
+    def run_from_cli(setup, overrides, out, restart, overwrite=False):
         calls.append((setup, overrides, out, restart))
         return types.SimpleNamespace(stopped_by_signal=False)
 

@@ -267,7 +267,7 @@ def test_atomic_write_keeps_old_file_on_failure(tmp_path, monkeypatch):
     write_snapshot(path, sim)
     before = path.read_bytes()
 
-    def broken(f, sim):
+    def broken(f, sim, checksums=True):
         f.create_group("Header")
         raise RuntimeError("disk full")
 

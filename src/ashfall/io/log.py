@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ashfall.io.rundir import write_failed
 from ashfall.units import UnitSystem
 
 #: Base columns: (name, exponents of code mass, length, time, cgs unit name).
@@ -88,6 +89,9 @@ class ConservationLog:
         Append to an existing log (a restarted run): the header is not written again when the
         file already has one.
 
+    A row the system refuses to write (no space, file size limit) raises
+    :class:`~ashfall.io.rundir.WriteFailed` naming the log and the reason.
+
     Examples
     --------
     >>> log = ConservationLog(out / "conserved.log", sim.units)   # doctest: +SKIP
@@ -100,7 +104,10 @@ class ConservationLog:
         self.units = units if units is not None else UnitSystem()
         has_header = append and self.path.exists() and self.path.stat().st_size > 0
         # line buffering: every row reaches the file as it is written (tail -f, crashes)
-        self._file = open(self.path, "a" if append else "w", buffering=1, encoding="utf-8")
+        try:
+            self._file = open(self.path, "a" if append else "w", buffering=1, encoding="utf-8")
+        except OSError as err:
+            raise write_failed(self.path, err) from None
         self._extra: tuple[str, ...] | None = None
         self._header_done = has_header
 
@@ -138,7 +145,7 @@ class ConservationLog:
         if self._extra is None:
             self._extra = tuple(extra)
             if not self._header_done:
-                self._file.write(self.header(self._extra) + "\n")
+                self._put(self.header(self._extra) + "\n")
                 self._header_done = True
         if set(extra) != set(self._extra):
             raise ValueError(
@@ -149,11 +156,20 @@ class ConservationLog:
         terms = [float(extra[name]) for name in self._extra]
         total = q["E_kin"] + q["E_therm"] + sum(terms)
         numbers = " ".join(f"{v: .15e}" for v in [*values, *terms, total])
-        self._file.write(f"{float(time): .15e} {int(step):d} {float(dt): .15e} {numbers}\n")
+        self._put(f"{float(time): .15e} {int(step):d} {float(dt): .15e} {numbers}\n")
+
+    def _put(self, line: str) -> None:
+        try:
+            self._file.write(line)
+        except OSError as err:
+            raise write_failed(self.path, err) from None
 
     def close(self) -> None:
         if not self._file.closed:
-            self._file.close()
+            try:
+                self._file.close()
+            except OSError as err:
+                raise write_failed(self.path, err) from None
 
     def __enter__(self):
         return self

@@ -50,6 +50,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ashfall.io.rundir import write_failed
 from ashfall.io.snapshot import Snapshot, code_version, load
 
 #: Phantom's type codes (part.F90) for ashfall's particle types.
@@ -131,6 +132,9 @@ def write_phantom_dump(snapshot, path) -> Path:
 
     Raises
     ------
+    ashfall.io.rundir.WriteFailed
+        If the file cannot be written (its name and the system's reason in the message); no
+        partial file is left.
     PhantomExportError
         If the particles of one type do not all have the same mass, or a particle type has no
         Phantom equivalent.
@@ -287,8 +291,13 @@ def write_phantom_dump(snapshot, path) -> Path:
                 out += _record(_tags([name]))
                 out += _record(data.tobytes())
     tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_bytes(bytes(out))
-    tmp.replace(path)
+    try:
+        tmp.write_bytes(bytes(out))
+        tmp.replace(path)
+    except OSError as err:
+        if tmp.exists():
+            tmp.unlink()
+        raise write_failed(path, err) from None
     return path
 
 

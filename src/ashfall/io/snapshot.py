@@ -36,6 +36,13 @@ Restart group
     ``Restart/Parameters``     attrs ``"section:key"`` with the typed values
     ========================== ======================================================
 
+Checksums
+    Every dataset that holds data is chunked and carries HDF5's Fletcher-32 checksum filter
+    (readers decode it with no options: h5py, yt, swiftsimio); a truncated copy or a flipped
+    bit in the data is found when the dataset is read and raises :class:`SnapshotError`
+    naming the file and the dataset, instead of giving wrong numbers. Empty datasets cannot be
+    chunked and are written plain.
+
 Rows returned by ``snap[FIELD]`` are in state order (the order of the run's ParticleState)
 when the file has a Restart group, else PartType0 rows, then PartType1, ..., PartType6.
 """
@@ -246,11 +253,11 @@ def _module_params(sim, name: str):
     return None
 
 
-def write_snapshot(path, sim) -> Path:
+def write_snapshot(path, sim, *, checksums: bool = True) -> Path:
     """Write a snapshot of a simulation, atomically.
 
-    The file is written to a temporary file in the same directory, flushed and fsynced, then
-    renamed over ``path``: a reader never sees a half-written snapshot.
+    The file is built in memory, written to a temporary file in the same directory, fsynced,
+    then renamed over ``path``: a reader never sees a half-written snapshot.
 
     Parameters
     ----------
@@ -260,29 +267,49 @@ def write_snapshot(path, sim) -> Path:
         Needs ``state``, ``box``, ``time``, ``units``, ``kernel``, ``hfact``; uses, when there,
         ``step_count``, ``dt``, ``config``, ``modules``, ``derivs``, ``snapshot_index``,
         ``next_output_time``, ``setup``.
+    checksums : bool
+        Fletcher-32 checksums on every non-empty dataset (see the module docstring); off only
+        to measure what they cost.
 
     Returns
     -------
     pathlib.Path
         The path written.
+
+    Raises
+    ------
+    ashfall.io.rundir.WriteFailed
+        If the system refuses the write (no space, file size limit, permissions); its message
+        names the file and the reason. No temporary file is left and an older file of the
+        same name is untouched.
     """
+    from ashfall.io.rundir import write_failed
+
     path = Path(path)
     directory = path.parent if str(path.parent) else Path(".")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
-    os.close(fd)
+    # the file is built in memory and written with plain system calls: a refused write is
+    # then an OSError with its errno, where HDF5 writing to disk itself would leave its
+    # library in an error state (and has crashed the interpreter at exit)
+    with h5py.File(f"{path.name}.image", "w", driver="core", backing_store=False) as f:
+        _write(f, sim, checksums)
+        f.flush()
+        image = f.id.get_file_image()
+    tmp = None
     try:
-        with h5py.File(tmp, "w") as f:
-            _write(f, sim)
-            f.flush()
-        fd = os.open(tmp, os.O_RDONLY)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
         try:
+            view = memoryview(image)
+            while view:
+                view = view[os.write(fd, view) :]
             os.fsync(fd)
         finally:
             os.close(fd)
         os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
+    except BaseException as err:
+        if tmp is not None and os.path.exists(tmp):
             os.unlink(tmp)
+        if isinstance(err, OSError):
+            raise write_failed(path, err) from None
         raise
     try:  # make the rename itself durable; not possible everywhere
         dfd = os.open(directory, os.O_RDONLY)
@@ -295,7 +322,15 @@ def write_snapshot(path, sim) -> Path:
     return path
 
 
-def _write(f: h5py.File, sim) -> None:
+def _create(group, name: str, data, checksums: bool = True):
+    """A dataset, chunked with a Fletcher-32 checksum where it holds data."""
+    data = np.asarray(data)
+    if checksums and data.ndim > 0 and data.size > 0:
+        return group.create_dataset(name, data=data, chunks=True, fletcher32=True)
+    return group.create_dataset(name, data=data)
+
+
+def _write(f: h5py.File, sim, checksums: bool = True) -> None:
     state, box, units, kernel = sim.state, sim.box, sim.units, sim.kernel
     ndim = box.ndim
     hfact = float(sim.hfact)
@@ -449,12 +484,13 @@ def _write(f: h5py.File, sim) -> None:
             # yt aliases ("gas", X) to the fields of every particle type that has a density:
             # only PartType0 may call its density "Densities"
             name = "ParticleDensities" if spec.name == "density" and gnum != 0 else None
-            _dataset(g, spec, arr, units, name)
+            _dataset(g, spec, arr, units, name, checksums)
         _dataset(
             g,
             FieldSpec("ids", 1, {}, "core", "Particle identifiers"),
             state.ids[sel].astype(np.uint64),
             units,
+            checksums=checksums,
         )
         _dataset(
             g,
@@ -467,9 +503,10 @@ def _write(f: h5py.File, sim) -> None:
             ),
             state.ptype[sel].astype(np.int8),
             units,
+            checksums=checksums,
         )
         for name, arr in state.fields.items():
-            _dataset(g, state.specs[name], np.asarray(arr)[sel], units)
+            _dataset(g, state.specs[name], np.asarray(arr)[sel], units, checksums=checksums)
 
     r = f.create_group("Restart")
     r.attrs["Format version"] = _arr(FORMAT_VERSION, np.int32)
@@ -486,17 +523,17 @@ def _write(f: h5py.File, sim) -> None:
     r.attrs["Box periodic"] = np.asarray(box.periodic, dtype=np.int32)
     r.attrs["Hfact"] = _arr(hfact)
     r.attrs["Kernel"] = _bytes(kernel.name)
-    r.create_dataset("ParticleTypes", data=state.ptype.astype(np.int8))
+    _create(r, "ParticleTypes", state.ptype.astype(np.int8), checksums)
     if not exact_coords:
-        r.create_dataset("Coordinates", data=state.x)
-    r.create_dataset("Omega", data=state.omega)
+        _create(r, "Coordinates", state.x, checksums)
+    _create(r, "Omega", state.omega, checksums)
     derivs = getattr(sim, "derivs", None)
     if derivs is not None:
-        r.create_dataset("Accelerations", data=derivs.a)
-        r.create_dataset("InternalEnergyRates", data=derivs.dudt)
+        _create(r, "Accelerations", derivs.a, checksums)
+        _create(r, "InternalEnergyRates", derivs.dudt, checksums)
         rates = r.create_group("Rates")
         for name, arr in derivs.rates.items():
-            rates.create_dataset(name, data=np.asarray(arr))
+            _create(rates, name, np.asarray(arr), checksums)
     rp = r.create_group("Parameters", track_order=True)
     for key, value in typed.items():
         if isinstance(value, str):
@@ -515,11 +552,13 @@ def _write(f: h5py.File, sim) -> None:
         ru.attrs[key] = _bytes(value)
 
 
-def _dataset(group, spec: FieldSpec, data: np.ndarray, units: UnitSystem, name=None) -> None:
+def _dataset(
+    group, spec: FieldSpec, data: np.ndarray, units: UnitSystem, name=None, checksums=True
+) -> None:
     name = name or swift_name(spec.name)
     while name in group:  # two fields mapping to one SWIFT name: keep both
         name += "_"
-    dset = group.create_dataset(name, data=data)
+    dset = _create(group, name, data, checksums)
     _unit_attrs(dset, spec.units, units, spec.description)
     dset.attrs["Field name"] = _bytes(spec.name)
     dset.attrs["Owner"] = _bytes(spec.owner)
@@ -528,6 +567,22 @@ def _dataset(group, spec: FieldSpec, data: np.ndarray, units: UnitSystem, name=N
 
 
 # --- reading ----------------------------------------------------------------------------------
+
+
+def _read(dset) -> np.ndarray:
+    """A whole dataset; a failed checksum or an unreadable chunk is a SnapshotError."""
+    try:
+        return dset[...]
+    except OSError as err:
+        text = str(err)
+        why = (
+            "fails its Fletcher-32 checksum (the file is damaged: a truncated copy or a "
+            "changed byte)"
+            # HDF5 reports a failed Fletcher-32 check as a filter failure
+            if dset.fletcher32 and ("filter" in text or "checksum" in text)
+            else f"cannot be read ({' '.join(text.split())})"
+        )
+        raise SnapshotError(f"{dset.file.filename}: dataset {dset.name} {why}") from None
 
 
 def _text(value) -> str:
@@ -749,7 +804,7 @@ class Snapshot:
         # which groups hold particles, and where their rows go
         self._groups = [g for g in range(NTYPES) if f"PartType{g}" in f]
         if restart is not None and "ParticleTypes" in restart:
-            ptype = restart["ParticleTypes"][...]
+            ptype = _read(restart["ParticleTypes"])
             lut = np.array([GROUP_OF_TYPE.get(t, 0) for t in range(256)])
             group_of = lut[ptype.astype(np.int64) & 0xFF]
             self._rows = {g: np.flatnonzero(group_of == g) for g in self._groups}
@@ -800,7 +855,7 @@ class Snapshot:
         for g in self._groups:
             grp = f[f"PartType{g}"]
             if g in dnames:
-                arr = grp[dnames[g]][...]
+                arr = _read(grp[dnames[g]])
                 pieces[g] = arr
                 shape_tail, dtype = arr.shape[1:], arr.dtype
         out = np.zeros((self.n, *shape_tail), dtype=dtype)
@@ -868,7 +923,7 @@ class Snapshot:
                 return self._cache[key]
             with h5py.File(self.path, "r") as f:
                 if key == "position" and "Restart" in f and "Coordinates" in f["Restart"]:
-                    out = f["Restart/Coordinates"][...]
+                    out = _read(f["Restart/Coordinates"])
                 else:
                     out = self._read_dataset(self._datasets[key], f)
                     if key == "position" and np.any(self.shift):
@@ -999,11 +1054,11 @@ def read_restart(path) -> dict:
     with h5py.File(snap.path, "r") as f:
         r = f["Restart"]
         ra = r.attrs
-        omega = r["Omega"][...]
-        accel = r["Accelerations"][...] if "Accelerations" in r else np.zeros((snap.n, 3))
-        dudt = r["InternalEnergyRates"][...] if "InternalEnergyRates" in r else np.zeros(snap.n)
-        rates = {k: v[...] for k, v in r["Rates"].items()} if "Rates" in r else {}
-        ptype = r["ParticleTypes"][...]
+        omega = _read(r["Omega"])
+        accel = _read(r["Accelerations"]) if "Accelerations" in r else np.zeros((snap.n, 3))
+        dudt = _read(r["InternalEnergyRates"]) if "InternalEnergyRates" in r else np.zeros(snap.n)
+        rates = {k: _read(v) for k, v in r["Rates"].items()} if "Rates" in r else {}
+        ptype = _read(r["ParticleTypes"])
         scalars = {
             "time": float(_scalar(ra["Time"])),
             "step_count": int(_scalar(ra["Step count"])),
