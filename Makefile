@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml constraints.txt
 install: $(STAMP)
 
 demo: $(STAMP)
-	$(VENV)/bin/ashfall run sedov --out demo/sedov
+	$(VENV)/bin/ashfall run sedov --out demo/sedov --overwrite
 	$(VENV)/bin/ashfall plot demo/sedov --out demo/sedov
 
 lint: $(STAMP)

@@ -145,6 +145,15 @@ def main(argv=None) -> int:
 
         quick_dust = ["--nx", "24"] if args.quick else []
         result["dust"] = bench_dust.main(["--threads", str(threads[0]), *quick_dust])
+        import bench_checksums
+
+        result["checksums"] = bench_checksums.main(["--n", "100000"] if args.quick else [])
+        c = result["checksums"]
+        print(
+            f"checksums: write +{100 * c['write_cost_fraction']:.1f}% "
+            f"(bar {100 * c['write_cost_bar']:.0f}%), read +{100 * c['read_cost_fraction']:.1f}%",
+            file=sys.stderr,
+        )
     text = json.dumps(result, indent=2)
     print(text)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)

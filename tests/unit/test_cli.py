@@ -160,6 +160,29 @@ def test_plot_refusals_write_nothing(snap1d, tmp_path, capsys):
     assert not out.exists()
 
 
+def test_plot_write_refused_gives_one_line_and_no_partial_file(
+    snap1d, tmp_path, capsys, monkeypatch
+):
+    import errno
+    import os
+
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    def full_disk(self, path, *args, **kwargs):
+        with open(path, "wb") as f:
+            f.write(PNG)  # a partial file, then the disk is full
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), path)
+
+    monkeypatch.setattr(FigureCanvasAgg, "print_png", full_disk)
+    out = tmp_path / "plots"
+    assert main(["plot", str(snap1d), "--out", str(out)]) == 4
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "Traceback" not in err
+    png = out / "snapshot_0000_density.png"
+    assert err == f"ashfall: error: cannot write {png}: No space left on device"
+    assert list(out.iterdir()) == []
+
+
 def test_interpolated_maps_are_right():
     from ashfall.analysis.interpolate import render_projection, render_slice
 

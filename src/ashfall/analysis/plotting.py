@@ -31,6 +31,7 @@ from matplotlib.colors import LogNorm
 from matplotlib.figure import Figure
 
 from ashfall.analysis.interpolate import render_projection, render_slice
+from ashfall.io.rundir import write_failed
 from ashfall.io.snapshot import Snapshot, load, snapshots
 
 TYPE_STYLE = {0: ("gas", "C0"), 3: ("boundary", "0.6"), 1: ("dust", "C1"), 2: ("sink", "k")}
@@ -155,13 +156,23 @@ def plot_snapshot(snap, fields=None, out_dir=None, *, setup=None, npix: int = 25
     for field in fields:
         snap[field]  # unknown fields fail before any file is written
     out_dir = Path(out_dir) if out_dir is not None else snap.path.parent
-    out_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise write_failed(out_dir, err) from None
     exact = exact_solution(snap, setup)
     written = []
     for field in fields:
         path = out_dir / f"{snap.path.stem}_{field}.png"
         fig = _figure(snap, field, exact, npix)
-        FigureCanvasAgg(fig).print_png(str(path))
+        # whole or not at all, like a snapshot: a refused write leaves no partial PNG
+        tmp = path.with_name(f".{path.name}.tmp")
+        try:
+            FigureCanvasAgg(fig).print_png(str(tmp))
+            tmp.replace(path)
+        except OSError as err:
+            tmp.unlink(missing_ok=True)
+            raise write_failed(path, err) from None
         written.append(path)
     return written
 

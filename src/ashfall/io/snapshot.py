@@ -322,11 +322,21 @@ def write_snapshot(path, sim, *, checksums: bool = True) -> Path:
     return path
 
 
+#: Bytes per chunk of a checksummed dataset: large enough that the per-chunk work of HDF5's
+#: filter pipeline is small beside the checksum itself (measured in benchmarks/bench_checksums).
+CHUNK_BYTES = 1 << 20
+
+
 def _create(group, name: str, data, checksums: bool = True):
     """A dataset, chunked with a Fletcher-32 checksum where it holds data."""
     data = np.asarray(data)
     if checksums and data.ndim > 0 and data.size > 0:
-        return group.create_dataset(name, data=data, chunks=True, fletcher32=True)
+        # equal chunks of about CHUNK_BYTES: the last one is padded by fewer rows than there
+        # are chunks, where fixed-size chunks would pad it by up to a whole chunk
+        count = -(-data.nbytes // CHUNK_BYTES)
+        rows = -(-data.shape[0] // count)
+        chunks = (rows, *data.shape[1:])
+        return group.create_dataset(name, data=data, chunks=chunks, fletcher32=True)
     return group.create_dataset(name, data=data)
 
 

@@ -1,0 +1,125 @@
+"""What Fletcher-32 checksums cost on snapshot writes and reads.
+
+Usage: python benchmarks/bench_checksums.py [--n 1000000] [--repeat 5]
+
+A 3D snapshot of N particles with the core fields, one module field per kind (scalar and
+3-vector) and the restart arrays is written with and without checksums, alternately, and read
+back whole (every dataset); the median of the repetitions is reported. Reads come from the
+page cache, so the read figure is the decoding cost, not the disk's. The bar (ashfall's own):
+checksums cost at most 5% of the write time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import tempfile
+import time
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+
+#: The most that checksums may add to a snapshot write, as a fraction of the plain write.
+WRITE_COST_BAR = 0.05
+
+
+def _sim(n: int):
+    from ashfall.kernels import Kernel
+    from ashfall.state import Box, Derivatives, ParticleState
+    from ashfall.state.particles import FieldSpec
+    from ashfall.units import UnitSystem
+
+    rng = np.random.default_rng(1)
+    x = rng.random((n, 3)) - 0.5
+    state = ParticleState(
+        x, rng.normal(size=(n, 3)), np.full(n, 1.0 / n), np.full(n, 0.02), rng.random(n) + 1.0
+    )
+    state.rho[:] = rng.random(n) + 0.5
+    state.add_field(FieldSpec("alpha", 1, {}, "hydro", "Viscosity parameter"), rng.random(n))
+    state.add_field(
+        FieldSpec("radiation_flux", 3, {"M": 1, "t": -3}, "radiation", "Radiation flux"),
+        rng.random((n, 3)),
+    )
+    derivs = Derivatives(n)
+    derivs.a[:] = rng.normal(size=(n, 3))
+    return SimpleNamespace(
+        state=state,
+        box=Box(3, lo=(-0.5,) * 3, hi=(0.5,) * 3, periodic=(True,) * 3),
+        time=0.1,
+        step_count=10,
+        dt=1e-3,
+        units=UnitSystem(),
+        kernel=Kernel("cubic", 3),
+        hfact=1.2,
+        config=None,
+        modules=[],
+        derivs=derivs,
+        snapshot_index=1,
+        next_output_time=0.2,
+        setup=None,
+    )
+
+
+def _read_all(path) -> None:
+    from ashfall.io.snapshot import load
+
+    snap = load(path)
+    for name in snap.keys():
+        snap[name]
+
+
+def main(argv=None) -> dict:
+    from ashfall.io.snapshot import write_snapshot
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, default=1_000_000)
+    ap.add_argument("--repeat", type=int, default=5)
+    args = ap.parse_args(argv)
+    sim = _sim(args.n)
+    times = {"write": {True: [], False: []}, "read": {True: [], False: []}}
+    # CPU time of this process as well: on a shared machine the wall time also counts the
+    # waits for other processes' work
+    cpu = {"write": {True: [], False: []}, "read": {True: [], False: []}}
+    sizes = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for _ in range(args.repeat):
+            for checksums in (False, True):
+                path = Path(tmp) / f"snapshot_{int(checksums)}.hdf5"
+                t0, c0 = time.perf_counter(), time.process_time()
+                write_snapshot(path, sim, checksums=checksums)
+                times["write"][checksums].append(time.perf_counter() - t0)
+                cpu["write"][checksums].append(time.process_time() - c0)
+                t0, c0 = time.perf_counter(), time.process_time()
+                _read_all(path)
+                times["read"][checksums].append(time.perf_counter() - t0)
+                cpu["read"][checksums].append(time.process_time() - c0)
+                sizes[checksums] = path.stat().st_size
+    med = {k: {c: statistics.median(v) for c, v in d.items()} for k, d in times.items()}
+    mcpu = {k: {c: statistics.median(v) for c, v in d.items()} for k, d in cpu.items()}
+    result = {
+        "particles": args.n,
+        "repeat": args.repeat,
+        "file_bytes_plain": sizes[False],
+        "file_bytes_checksummed": sizes[True],
+        "write_s_plain": med["write"][False],
+        "write_s_checksummed": med["write"][True],
+        "read_s_plain": med["read"][False],
+        "read_s_checksummed": med["read"][True],
+        "write_cost_fraction": med["write"][True] / med["write"][False] - 1.0,
+        "read_cost_fraction": med["read"][True] / med["read"][False] - 1.0,
+        "write_cpu_s_plain": mcpu["write"][False],
+        "write_cpu_s_checksummed": mcpu["write"][True],
+        "read_cpu_s_plain": mcpu["read"][False],
+        "read_cpu_s_checksummed": mcpu["read"][True],
+        "write_cpu_cost_fraction": mcpu["write"][True] / mcpu["write"][False] - 1.0,
+        "read_cpu_cost_fraction": mcpu["read"][True] / mcpu["read"][False] - 1.0,
+        "write_cost_bar": WRITE_COST_BAR,
+    }
+    result["write_cost_met"] = result["write_cost_fraction"] <= WRITE_COST_BAR
+    return result
+
+
+if __name__ == "__main__":
+    print(json.dumps(main(), indent=2))
