@@ -7,7 +7,7 @@ from pathlib import Path
 from ashfall.config import resolve_config
 from ashfall.io.log import ConservationLog
 from ashfall.io.progress import ProgressBar
-from ashfall.io.rundir import LOG_NAME, OutputDir
+from ashfall.io.rundir import LOG_NAME, OutputDir, WriteFailed
 from ashfall.io.snapshot import read_restart
 from ashfall.simulation import Simulation
 
@@ -66,15 +66,21 @@ def run(setup, out=None, *, overrides=(), restart=None, overwrite=False, **param
         progress = ProgressBar(sim.tmax, t0=sim.time) if sim.run_params.progress else None
         if outdir is None:
             return sim.run(None, progress=progress)
-        with ConservationLog(outdir.log_path, sim.units, append=outdir.log_append) as log:
-            if not outdir.log_append:
-                log.write(sim)
-            sim.run(
-                outdir.path,
-                progress=progress,
-                log=log,
-                on_snapshot=lambda path: outdir.snapshot_written(path, log),
-            )
+        try:
+            with ConservationLog(outdir.log_path, sim.units, append=outdir.log_append) as log:
+                if not outdir.log_append:
+                    log.write(sim)
+                sim.run(
+                    outdir.path,
+                    progress=progress,
+                    log=log,
+                    on_snapshot=lambda path: outdir.snapshot_written(path, log),
+                )
+        except WriteFailed as err:
+            if err.last_complete is None:  # the log, before the loop or at its close
+                err.last_complete = sim.last_snapshot
+                err.time, err.step = sim.time, sim.step_count
+            raise
     finally:
         if outdir is not None:
             outdir.release()

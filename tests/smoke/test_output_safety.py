@@ -417,6 +417,33 @@ def test_checksums_find_a_flipped_bit_and_a_truncated_copy(tmp_path, reference):
         _read_all(truncated)
 
 
+def test_checksums_on_every_dtype_and_shape_and_plain_where_empty(tmp_path):
+    import h5py
+
+    from ashfall.io.snapshot import _create
+
+    cases = {
+        "f8_vector": np.random.default_rng(0).random((1000, 3)),
+        "f8": np.linspace(0.0, 1.0, 7),
+        "u8": np.arange(5, dtype=np.uint64),
+        "i1": np.array([0, 1, 3], dtype=np.int8),
+        "f4": np.ones(3, dtype=np.float32),
+        "empty": np.zeros(0),
+        "empty_vector": np.zeros((0, 3)),
+        "scalar": np.float64(2.5),
+    }
+    path = tmp_path / "x.hdf5"
+    with h5py.File(path, "w") as f:
+        for name, data in cases.items():
+            _create(f, name, data)
+    with h5py.File(path, "r") as f:
+        for name, data in cases.items():
+            dset = f[name]
+            assert dset.fletcher32 == (np.ndim(data) > 0 and np.size(data) > 0), name
+            np.testing.assert_array_equal(dset[()], data, err_msg=name)
+            assert dset.dtype == np.asarray(data).dtype
+
+
 def _datasets(f):
     found = []
     f.visititems(lambda name, obj: found.append((name, obj)) if hasattr(obj, "dtype") else None)
