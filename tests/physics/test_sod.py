@@ -9,9 +9,12 @@ from ashfall.analysis.norms import l1
 from ashfall.setups import sod
 
 #: L1 bound on rho, v and p over x in [-0.4, 0.4] at t = 0.2, nx = 512 per unit length in
-#: the left state (problems.md §H.1; Phantom's default resolution); twice that in 3D.
+#: the left state (problems.md §H.1; Phantom's default resolution). In 3D the bar is 2e-2 at
+#: nx = 512 (make validate, which also runs 256); CI runs 64 and 128, where the bar is that
+#: one at first order in the spacing (the order the convergence check measures): 8e-2 at 128
+#: would be the scaling of the 512 bar, and 4e-2, that of 2e-2 at 256, is used (problems.md §H.2).
 L1_MAX_1D = 1e-2
-L1_MAX_3D = 2e-2
+L1_MAX_3D = 4e-2
 #: Each error must fall by at least this factor when nx doubles (problems.md §H.1).
 MIN_RATIO = 1.6
 WINDOW = 0.4
@@ -57,16 +60,16 @@ KERNEL_3D = {"kernel": "quintic", "hfact": 1.0}
 
 @pytest.fixture(scope="module")
 def sod_3d(run_setup):
-    # nx = 128 and 256 at CI size; nx = 512 (the production resolution) runs in make validate
-    return {nx: sod_errors(run_setup("sod", ndim=3, nx=nx, **KERNEL_3D)) for nx in (128, 256)}
+    # nx = 64 and 128 at CI size (31k and 55k particles); 256 and 512 run in make validate
+    return {nx: sod_errors(run_setup("sod", ndim=3, nx=nx, **KERNEL_3D)) for nx in (64, 128)}
 
 
 def test_sod_3d_slab(sod_3d):
-    errors = sod_3d[256]
-    print("Sod 3D nx=256 L1:", errors, "threshold", L1_MAX_3D)
+    errors = sod_3d[128]
+    print("Sod 3D nx=128 L1:", errors, "threshold", L1_MAX_3D)
     for name, err in errors.items():
         assert err <= L1_MAX_3D, f"L1({name}) = {err:.3e} > {L1_MAX_3D}"
     for name in errors:
-        ratio = sod_3d[128][name] / sod_3d[256][name]
-        print(f"Sod 3D L1({name}) ratio 128->256: {ratio:.2f}")
+        ratio = sod_3d[64][name] / sod_3d[128][name]
+        print(f"Sod 3D L1({name}) ratio 64->128: {ratio:.2f}")
         assert ratio >= MIN_RATIO
