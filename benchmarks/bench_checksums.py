@@ -4,7 +4,10 @@ Usage: python benchmarks/bench_checksums.py [--n 1000000] [--repeat 5]
 
 A 3D snapshot of N particles with the core fields, one module field per kind (scalar and
 3-vector) and the restart arrays is written with and without checksums, alternately, and read
-back whole (every dataset); the median of the repetitions is reported. Reads come from the
+back whole (every dataset); the median of the repetitions is reported. The checksums are
+computed by ashfall (:mod:`ashfall.io._checksum_kernels`) on write and on read;
+``checksum_cpu_s`` is the CPU time of that computation alone over every checksummed array of
+the snapshot, a figure the other processes of a shared machine hardly disturb. Reads come from the
 page cache, so the read figure is the decoding cost, not the disk's. The bar (ashfall's own):
 checksums cost at most 5% of the write time.
 """
@@ -70,6 +73,26 @@ def _read_all(path) -> None:
         snap[name]
 
 
+def _checksum_cpu(sim, repeat: int) -> float:
+    """Median CPU time of the checksums of every array a snapshot of ``sim`` checksums."""
+    from ashfall.io._checksum_kernels import fletcher32_chunks
+    from ashfall.io.snapshot import CHUNK_BYTES
+
+    state, derivs = sim.state, sim.derivs
+    arrays = [state.x, state.v, state.m, state.h, state.u, state.rho, state.omega, state.ids]
+    arrays += [state.ptype.astype(np.int8), derivs.a, derivs.dudt]
+    arrays += [np.asarray(state.fields[name]) for name in state.fields]
+    flats = [np.ascontiguousarray(a).reshape(-1).view(np.uint8) for a in arrays]
+    fletcher32_chunks(flats[0][:64], 32)  # compiled (or loaded) outside the timing
+    times = []
+    for _ in range(repeat):
+        c0 = time.process_time()
+        for flat in flats:
+            fletcher32_chunks(flat, CHUNK_BYTES)
+        times.append(time.process_time() - c0)
+    return statistics.median(times)
+
+
 def main(argv=None) -> dict:
     from ashfall.io.snapshot import write_snapshot
 
@@ -96,6 +119,7 @@ def main(argv=None) -> dict:
                 times["read"][checksums].append(time.perf_counter() - t0)
                 cpu["read"][checksums].append(time.process_time() - c0)
                 sizes[checksums] = path.stat().st_size
+    checksum_cpu = _checksum_cpu(sim, args.repeat)
     med = {k: {c: statistics.median(v) for c, v in d.items()} for k, d in times.items()}
     mcpu = {k: {c: statistics.median(v) for c, v in d.items()} for k, d in cpu.items()}
     result = {
@@ -115,6 +139,8 @@ def main(argv=None) -> dict:
         "read_cpu_s_checksummed": mcpu["read"][True],
         "write_cpu_cost_fraction": mcpu["write"][True] / mcpu["write"][False] - 1.0,
         "read_cpu_cost_fraction": mcpu["read"][True] / mcpu["read"][False] - 1.0,
+        "checksum_cpu_s": checksum_cpu,
+        "checksum_cpu_fraction_of_plain_write": checksum_cpu / mcpu["write"][False],
         "write_cost_bar": WRITE_COST_BAR,
     }
     result["write_cost_met"] = result["write_cost_fraction"] <= WRITE_COST_BAR

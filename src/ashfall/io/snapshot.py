@@ -41,7 +41,10 @@ Checksums
     (readers decode it with no options: h5py, yt, swiftsimio); a truncated copy or a flipped
     bit in the data is found when the dataset is read and raises :class:`SnapshotError`
     naming the file and the dataset, instead of giving wrong numbers. Empty datasets cannot be
-    chunked and are written plain.
+    chunked and are written plain. The writer computes the checksums itself (one vectorised
+    pass, :mod:`ashfall.io._checksum_kernels`) and stores each chunk as HDF5's filter would,
+    byte for byte, with HDF5's direct chunk write: HDF5's own checksum loop made a write
+    about 37% dearer in CPU time.
 
 Rows returned by ``snap[FIELD]`` are in state order (the order of the run's ParticleState)
 when the file has a Restart group, else PartType0 rows, then PartType1, ..., PartType6.
@@ -336,8 +339,40 @@ def _create(group, name: str, data, checksums: bool = True):
         count = -(-data.nbytes // CHUNK_BYTES)
         rows = -(-data.shape[0] // count)
         chunks = (rows, *data.shape[1:])
-        return group.create_dataset(name, data=data, chunks=chunks, fletcher32=True)
+        if data.dtype.kind not in "biuf":
+            return group.create_dataset(name, data=data, chunks=chunks, fletcher32=True)
+        dset = group.create_dataset(
+            name, shape=data.shape, dtype=data.dtype, chunks=chunks, fletcher32=True
+        )
+        _write_checksummed(dset, data, rows)
+        return dset
     return group.create_dataset(name, data=data)
+
+
+def _write_checksummed(dset, data: np.ndarray, rows: int) -> None:
+    """Write ``data`` chunk by chunk with checksums computed here, bypassing HDF5's filter.
+
+    Each stored chunk is what HDF5's Fletcher-32 filter makes of it: the chunk's bytes (the
+    last chunk padded with zeros, HDF5's fill value) and then its checksum as a little-endian
+    uint32; any HDF5 reader verifies it. HDF5's own checksum loop runs at about 1 GB/s and
+    copies each chunk twice; here all checksums are one vectorised pass over the array and
+    each chunk is copied once, into one reused buffer that stays in cache.
+    """
+    from ashfall.io._checksum_kernels import fletcher32_chunks
+
+    flat = np.ascontiguousarray(data).reshape(-1).view(np.uint8)
+    chunk_bytes = rows * (data.nbytes // data.shape[0])
+    trailers = fletcher32_chunks(flat, chunk_bytes).astype("<u4").view(np.uint8).reshape(-1, 4)
+    buf = np.empty(chunk_bytes + 4, dtype=np.uint8)
+    tail = (0,) * (data.ndim - 1)
+    write = dset.id.write_direct_chunk
+    for c, trailer in enumerate(trailers):
+        start = c * chunk_bytes
+        stop = min(start + chunk_bytes, flat.size)
+        buf[: stop - start] = flat[start:stop]
+        buf[stop - start : chunk_bytes] = 0
+        buf[chunk_bytes:] = trailer
+        write((c * rows, *tail), buf)
 
 
 def _write(f: h5py.File, sim, checksums: bool = True) -> None:
@@ -582,6 +617,10 @@ def _dataset(
 def _read(dset) -> np.ndarray:
     """A whole dataset; a failed checksum or an unreadable chunk is a SnapshotError."""
     try:
+        if dset.fletcher32 and dset.dtype.kind in "biuf":
+            data = _read_checksummed(dset)
+            if data is not None:
+                return data
         return dset[...]
     except OSError as err:
         text = str(err)
@@ -593,6 +632,47 @@ def _read(dset) -> np.ndarray:
             else f"cannot be read ({' '.join(text.split())})"
         )
         raise SnapshotError(f"{dset.file.filename}: dataset {dset.name} {why}") from None
+
+
+def _read_checksummed(dset) -> np.ndarray | None:
+    """A dataset as :func:`_write_checksummed` writes it, its checksums verified here.
+
+    The chunks are read raw, each straight into its place in the returned array (its 4
+    checksum bytes, kept aside, land where the next chunk then goes), and all checksums are
+    computed in one vectorised pass. ``None`` where the layout is another one (chunks not
+    whole rows, other filters, a chunk missing or cut off) or a checksum differs: HDF5 then
+    reads the dataset itself, and decides, with its own rules, whether it is damaged.
+    """
+    from ashfall.io._checksum_kernels import fletcher32_chunks
+
+    chunks, shape = dset.chunks, dset.shape
+    plist = dset.id.get_create_plist()
+    if chunks is None or tuple(chunks[1:]) != tuple(shape[1:]) or plist.get_nfilters() != 1:
+        return None
+    rows = chunks[0]
+    count = -(-shape[0] // rows)
+    if dset.id.get_num_chunks() != count:
+        return None
+    chunk_bytes = rows * int(np.prod(shape[1:], dtype=np.int64)) * dset.dtype.itemsize
+    raw = np.empty(count * chunk_bytes + 4, dtype=np.uint8)
+    stored = np.empty((count, 4), dtype=np.uint8)
+    tail = (0,) * (len(shape) - 1)
+    read = dset.id.read_direct_chunk
+    for c in range(count):
+        start = c * chunk_bytes
+        try:
+            mask, got = read((c * rows, *tail), out=raw[start:])
+        except (OSError, ValueError):  # a chunk cut off or larger than it should be
+            return None
+        if mask != 0 or len(got) != chunk_bytes + 4:
+            return None
+        stored[c] = raw[start + chunk_bytes : start + chunk_bytes + 4]
+    if not np.array_equal(
+        fletcher32_chunks(raw[: count * chunk_bytes], chunk_bytes), stored.view("<u4")[:, 0]
+    ):
+        return None
+    nbytes = int(np.prod(shape, dtype=np.int64)) * dset.dtype.itemsize
+    return raw[:nbytes].view(dset.dtype).reshape(shape)
 
 
 def _text(value) -> str:
