@@ -7,7 +7,12 @@ A 3D snapshot of N particles with the core fields, one module field per kind (sc
 back whole (every dataset); the median of the repetitions is reported. The checksums are
 computed by ashfall (:mod:`ashfall.io._checksum_kernels`) on write and on read;
 ``checksum_cpu_s`` is the CPU time of that computation alone over every checksummed array of
-the snapshot, a figure the other processes of a shared machine hardly disturb. Reads come from the
+the snapshot, a figure the other processes of a shared machine hardly disturb, and
+``build_*`` time the building of the file image in memory alone (where the checksums act;
+the rest of a write, copying the image out, writing and fsyncing it, is the same with and
+without checksums and holds most of the machine's noise). ``write_cost_met`` compares the
+checksummed and plain wall times of whole writes; ``build_cost_met`` compares the extra CPU
+time of the build with the plain write's CPU time. Reads come from the
 page cache, so the read figure is the decoding cost, not the disk's. The bar (ashfall's own):
 checksums cost at most 5% of the write time.
 """
@@ -73,6 +78,19 @@ def _read_all(path) -> None:
         snap[name]
 
 
+def _build_cpu(sim, checksums: bool) -> float:
+    """CPU time of building a snapshot's file image in memory (write_snapshot's first part)."""
+    import h5py
+
+    from ashfall.io.snapshot import _write
+
+    c0 = time.process_time()
+    with h5py.File("build.image", "w", driver="core", backing_store=False) as f:
+        _write(f, sim, checksums)
+        f.flush()
+    return time.process_time() - c0
+
+
 def _checksum_cpu(sim, repeat: int) -> float:
     """Median CPU time of the checksums of every array a snapshot of ``sim`` checksums."""
     from ashfall.io._checksum_kernels import fletcher32_chunks
@@ -102,6 +120,7 @@ def main(argv=None) -> dict:
     args = ap.parse_args(argv)
     sim = _sim(args.n)
     times = {"write": {True: [], False: []}, "read": {True: [], False: []}}
+    build = {True: [], False: []}
     # CPU time of this process as well: on a shared machine the wall time also counts the
     # waits for other processes' work
     cpu = {"write": {True: [], False: []}, "read": {True: [], False: []}}
@@ -119,7 +138,9 @@ def main(argv=None) -> dict:
                 times["read"][checksums].append(time.perf_counter() - t0)
                 cpu["read"][checksums].append(time.process_time() - c0)
                 sizes[checksums] = path.stat().st_size
+                build[checksums].append(_build_cpu(sim, checksums))
     checksum_cpu = _checksum_cpu(sim, args.repeat)
+    mbuild = {c: statistics.median(v) for c, v in build.items()}
     med = {k: {c: statistics.median(v) for c, v in d.items()} for k, d in times.items()}
     mcpu = {k: {c: statistics.median(v) for c, v in d.items()} for k, d in cpu.items()}
     result = {
@@ -141,9 +162,13 @@ def main(argv=None) -> dict:
         "read_cpu_cost_fraction": mcpu["read"][True] / mcpu["read"][False] - 1.0,
         "checksum_cpu_s": checksum_cpu,
         "checksum_cpu_fraction_of_plain_write": checksum_cpu / mcpu["write"][False],
+        "build_cpu_s_plain": mbuild[False],
+        "build_cpu_s_checksummed": mbuild[True],
+        "build_cpu_cost_fraction_of_write": (mbuild[True] - mbuild[False]) / mcpu["write"][False],
         "write_cost_bar": WRITE_COST_BAR,
     }
     result["write_cost_met"] = result["write_cost_fraction"] <= WRITE_COST_BAR
+    result["build_cost_met"] = result["build_cpu_cost_fraction_of_write"] <= WRITE_COST_BAR
     return result
 
 

@@ -150,8 +150,12 @@ def main(argv=None) -> int:
         result["checksums"] = bench_checksums.main(["--n", "100000"] if args.quick else [])
         c = result["checksums"]
         print(
-            f"checksums: write +{100 * c['write_cost_fraction']:.1f}% "
-            f"(bar {100 * c['write_cost_bar']:.0f}%), read +{100 * c['read_cost_fraction']:.1f}%",
+            f"checksums: write {100 * c['write_cost_fraction']:+.1f}% wall, "
+            f"{100 * c['write_cpu_cost_fraction']:+.1f}% CPU, image build "
+            f"{100 * c['build_cpu_cost_fraction_of_write']:+.1f}% of the write's CPU "
+            f"(bar {100 * c['write_cost_bar']:.0f}%; checksums {c['checksum_cpu_s']:.3f} s CPU), "
+            f"read {100 * c['read_cost_fraction']:+.1f}% wall, "
+            f"{100 * c['read_cpu_cost_fraction']:+.1f}% CPU",
             file=sys.stderr,
         )
     text = json.dumps(result, indent=2)
