@@ -3,18 +3,18 @@
 Usage: python benchmarks/bench_checksums.py [--n 1000000] [--repeat 5]
 
 A 3D snapshot of N particles with the core fields, one module field per kind (scalar and
-3-vector) and the restart arrays is written with and without checksums, alternately, and read
-back whole (every dataset); the median of the repetitions is reported. The checksums are
-computed by ashfall (:mod:`ashfall.io._checksum_kernels`) on write and on read;
-``checksum_cpu_s`` is the CPU time of that computation alone over every checksummed array of
-the snapshot, a figure the other processes of a shared machine hardly disturb, and
-``build_*`` time the building of the file image in memory alone (where the checksums act;
-the rest of a write, copying the image out, writing and fsyncing it, is the same with and
-without checksums and holds most of the machine's noise). ``write_cost_met`` compares the
-checksummed and plain wall times of whole writes; ``build_cost_met`` compares the extra CPU
-time of the build with the plain write's CPU time. Reads come from the
-page cache, so the read figure is the decoding cost, not the disk's. The bar (ashfall's own):
-checksums cost at most 5% of the write time.
+3-vector) and the restart arrays is written with and without checksums, alternately (ABBA),
+and read back whole (every dataset); the median of the repetitions is reported. Reads come
+from the page cache, so the read figure is the decoding cost, not the disk's.
+
+The checksums are computed by ashfall (:mod:`ashfall.io._checksum_kernels`) on write and on
+read. ``checksum_cpu_s`` is the CPU time of that computation alone over every checksummed
+array of the snapshot, a figure the other processes of a shared machine hardly disturb;
+``build_*`` time the building of the file image in memory alone, where the checksums act (the
+rest of a write, copying the image out, writing and fsyncing it, is the same with and without
+checksums and holds most of the machine's noise). The bar (ashfall's own): checksums cost at
+most 5% of the write time. ``write_cost_met`` compares the wall times of whole writes,
+``build_cost_met`` the extra CPU time of the build with the plain write's CPU time.
 """
 
 from __future__ import annotations
@@ -126,8 +126,10 @@ def main(argv=None) -> dict:
     cpu = {"write": {True: [], False: []}, "read": {True: [], False: []}}
     sizes = {}
     with tempfile.TemporaryDirectory() as tmp:
-        for _ in range(args.repeat):
-            for checksums in (False, True):
+        for rep in range(args.repeat):
+            # ABBA order: what one variant leaves behind (page cache, freed memory) falls on
+            # each variant equally often
+            for checksums in (False, True) if rep % 2 == 0 else (True, False):
                 path = Path(tmp) / f"snapshot_{int(checksums)}.hdf5"
                 t0, c0 = time.perf_counter(), time.process_time()
                 write_snapshot(path, sim, checksums=checksums)
