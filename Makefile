@@ -23,8 +23,11 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff format --check src tests benchmarks
 	$(VENV)/bin/codespell src tests benchmarks docs README.md
 
+# two pytest workers (one numba thread each): numba compiles each worker's kernels in parallel
+TEST_WORKERS ?= 2
+
 test: $(STAMP) lint
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile
 
 bench: $(STAMP)
 	$(PY) benchmarks/run.py --out bench_results/bench.json
