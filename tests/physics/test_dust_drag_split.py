@@ -130,13 +130,19 @@ def test_dustywave_k1000_damping_and_step_independence():
     within 25% of the exact mode's, and within 10% of the rate at half the time step. The
     split's own error (4.8x) is gone, and what is left is spatial; the split itself is checked
     by :func:`test_forced_split_reaches_terminal_velocity_and_conserves`."""
-    damping, exact, steps = _damping(0.3)
-    half, _, steps_half = _damping(0.15)
+    _assert_damping_bars(64)
+
+
+def _assert_damping_bars(nx):
+    """The damping rate at Courant 0.3 within TOL_DAMPING of the exact mode's, and within
+    TOL_DAMPING_DT of the rate at half the time step, at ``nx`` per wavelength."""
+    damping, exact, steps = _damping(0.3, nx)
+    half, _, steps_half = _damping(0.15, nx)
     change = abs(half / damping - 1.0)
     print(
-        f"dustywave two-fluid K=1000: damping {damping:.4e} ({steps} steps) vs exact "
-        f"{exact:.4e}, ratio {damping / exact:.3f} (threshold {TOL_DAMPING}); at dt/2 "
-        f"{half:.4e} ({steps_half} steps), change {change:.3f} (threshold {TOL_DAMPING_DT})"
+        f"dustywave two-fluid K=1000, {nx}/wavelength: damping {damping:.4e} ({steps} steps) "
+        f"vs exact {exact:.4e}, ratio {damping / exact:.4f} (threshold {TOL_DAMPING}); at dt/2 "
+        f"{half:.4e} ({steps_half} steps), change {change:.4f} (threshold {TOL_DAMPING_DT})"
     )
     assert abs(damping / exact - 1.0) <= TOL_DAMPING
     assert change <= TOL_DAMPING_DT
@@ -177,16 +183,7 @@ def test_dustywave_k1000_over_damping_is_spatial():
 def test_dustywave_k1000_bars_met_where_resolved():
     """At 128 per wavelength (h/(c_s t_s) = 16) the damping-rate bars hold: within 25% of the
     exact mode and within 10% of the rate at half the time step."""
-    damping, exact, steps = _damping(0.3, 128)
-    half, _, _ = _damping(0.15, 128)
-    change = abs(half / damping - 1.0)
-    print(
-        f"dustywave two-fluid K=1000 128/wavelength: ratio {damping / exact:.4f} ({steps} "
-        f"steps, threshold {TOL_DAMPING}), change at dt/2 {change:.4f} (threshold "
-        f"{TOL_DAMPING_DT})"
-    )
-    assert abs(damping / exact - 1.0) <= TOL_DAMPING
-    assert change <= TOL_DAMPING_DT
+    _assert_damping_bars(128)
 
 
 #: CI size of the settling slice: 8 gas particles per 2 H at the midplane, half an orbit of
