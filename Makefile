@@ -33,7 +33,7 @@ bench: $(STAMP)
 	$(PY) benchmarks/run.py --out bench_results/bench.json
 
 validate: $(STAMP)
-	$(PY) -m ashfall.validation --out docs/validation
+	$(PY) -m ashfall.validation --out docs/validation --jobs 2
 
 clean:
 	rm -rf $(VENV) demo bench_results
