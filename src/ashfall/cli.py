@@ -36,7 +36,7 @@ from ashfall.config.loader import (
 )
 from ashfall.config.spec import allowed_range
 from ashfall.io.phantom import PhantomExportError, write_phantom_dump
-from ashfall.io.rundir import OutputDirError, WriteFailed, write_failed
+from ashfall.io.rundir import OutputDirError, WriteFailed
 from ashfall.io.snapshot import SnapshotError, UnknownFieldError, load, snapshots
 from ashfall.registry import LookupFailed
 
@@ -300,14 +300,7 @@ def _plot(args) -> int:
         for field in args.fields or ():
             snap[field]
     for snap in snaps:
-        try:
-            pngs = plot_snapshot(snap, args.fields, args.out)
-        except OSError as err:
-            if isinstance(err, WriteFailed):
-                raise
-            target = getattr(err, "filename", None) or args.out or snap.path.parent
-            raise write_failed(target, err) from None
-        for png in pngs:
+        for png in plot_snapshot(snap, args.fields, args.out):
             print(png)
     return 0
 

@@ -325,6 +325,21 @@ def test_dustyshock_energy_conserved(method, K, nx):
     assert clips == 0
 
 
+def _shock_after_ten_steps(K):
+    """An adiabatic one-fluid dustyshock (nx = 64) ten steps in, with a relative flow, its
+    derivatives evaluated with the stored dv (the one the checks read); (sim, module)."""
+    sim = Simulation(
+        resolve_config("dustyshock", progress=False, method="onefluid", drag_coefficient=K, nx=64)
+    )
+    for _ in range(10):
+        sim.step(sim.dt)
+        sim.dt = sim.timestep()
+    module = _one_fluid(sim)
+    module._dt_hint = 0.0
+    sim.compute_derivatives()
+    return sim, module
+
+
 def test_energy_terms_pair_exactly():
     """The spatial discretisation conserves the total energy: at one evaluation of an
     adiabatic dustyshock with a relative flow, sum m [v.a + eps (1-eps) dv.S
@@ -333,17 +348,7 @@ def test_energy_terms_pair_exactly():
     left out of both; S and deps/dt include the artificial dissipation of eqs. O13-O14). The
     sum runs over every particle, the resting boundary particles too: the pair terms cancel
     over the whole set."""
-    sim = Simulation(
-        resolve_config(
-            "dustyshock", progress=False, method="onefluid", drag_coefficient=10.0, nx=64
-        )
-    )
-    for _ in range(10):
-        sim.step(sim.dt)
-        sim.dt = sim.timestep()
-    module = _one_fluid(sim)
-    module._dt_hint = 0.0  # the flux with the stored dv, the one read below
-    sim.compute_derivatives()
+    sim, module = _shock_after_ten_steps(10.0)
     s, d = sim.state, sim.derivs
     eps = s["dust_fraction_s"] ** 2 / (1.0 + s["dust_fraction_s"] ** 2)
     dv = s["dust_velocity_difference"]
@@ -373,15 +378,7 @@ def test_dissipation_pairs_exactly():
     (sum m deps/dt = 0) and the total energy (sum m [eps (1-eps) dv.(d dv/dt)
     + (1-2 eps) dv^2/2 deps/dt + (1-eps) du/dt - u deps/dt] = 0) to round-off, and it removes
     kinetic energy of dv (the dv viscosity's sum is negative)."""
-    sim = Simulation(
-        resolve_config("dustyshock", progress=False, method="onefluid", drag_coefficient=1.0, nx=64)
-    )
-    for _ in range(10):
-        sim.step(sim.dt)
-        sim.dt = sim.timestep()
-    module = _one_fluid(sim)
-    module._dt_hint = 0.0  # the terms with the stored dv, the one read below
-    sim.compute_derivatives()
+    sim, module = _shock_after_ten_steps(1.0)
     s = sim.state
     ddv, _, mass_rate, dudt = module.dissipation(s, sim.nbrs, sim.box)
     eps = s["dust_fraction_s"] ** 2 / (1.0 + s["dust_fraction_s"] ** 2)

@@ -295,8 +295,7 @@ def write_phantom_dump(snapshot, path) -> Path:
         tmp.write_bytes(bytes(out))
         tmp.replace(path)
     except OSError as err:
-        if tmp.exists():
-            tmp.unlink()
+        tmp.unlink(missing_ok=True)
         raise write_failed(path, err) from None
     return path
 

@@ -205,8 +205,6 @@ class OutputDir:
         self.lock = RunLock(self.path)
         self._old: list[Path] = []
         self._written: set[str] = set()
-        self.last_complete: Path | None = None
-        self.removed_temporaries: list[str] = []
 
     def claim(self) -> OutputDir:
         """Create and lock the directory; raise OutputDirError before any work if refused."""
@@ -219,13 +217,8 @@ class OutputDir:
             raise OutputDirError(f"cannot create output directory {self.path}: {reason}") from None
         self.lock.acquire()
         # what a killed run was writing: never a snapshot's name, and its writer is gone
-        self.removed_temporaries = []
         for tmp in self.path.glob(".snapshot_*.tmp"):
-            try:
-                tmp.unlink()
-            except FileNotFoundError:
-                continue
-            self.removed_temporaries.append(tmp.name)
+            tmp.unlink(missing_ok=True)
         try:
             self._check()
         except BaseException:
@@ -268,9 +261,7 @@ class OutputDir:
 
     def snapshot_written(self, path, log=None) -> None:
         """Called after every complete snapshot; the first one retires the old run's files."""
-        path = Path(path)
-        self.last_complete = path
-        self._written.add(path.name)
+        self._written.add(Path(path).name)
         if not self._old:
             return
         for old in self._old:
@@ -294,9 +285,3 @@ class OutputDir:
             except FileNotFoundError:
                 pass
         self.lock.release()
-
-    def __enter__(self):
-        return self.claim()
-
-    def __exit__(self, *exc):
-        self.release()
