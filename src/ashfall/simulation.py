@@ -3,6 +3,10 @@
 One step, in the order data flows:
 state -> tree and neighbour list -> density and h -> module.prepare -> module derivatives
 -> kick-drift-kick -> time step -> outputs.
+
+With ``run.timestepping = "individual"`` a step is a substep of block time steps
+(:mod:`ashfall.integrate.blocks`): the same chain for the particles whose step ends, the
+others entering at their predicted values.
 """
 
 from __future__ import annotations
@@ -16,19 +20,22 @@ import numba
 import numpy as np
 
 from ashfall import registry
+from ashfall.integrate import _block_kernels as _blocks
+from ashfall.integrate.blocks import BlockClock, as_rows
 from ashfall.integrate.leapfrog import drift, kick
-from ashfall.integrate.timestep import hydro_timestep
+from ashfall.integrate.timestep import (
+    CRITERIA,
+    TimestepCollapse,
+    hydro_timestep,
+    hydro_timestep_particles,
+)
 from ashfall.kernels import Kernel
-from ashfall.neighbours import build_tree, find_neighbours
+from ashfall.neighbours import SKIN, build_tree, find_neighbours
 from ashfall.neighbours.density import grown_search_radius, solve_density
 from ashfall.neighbours.search import NeighbourWorkspace
 from ashfall.physics.base import PhysicsModule
 from ashfall.state import Derivatives
 from ashfall.state.particles import PHASES
-
-#: Neighbour lists are built out to (1 + SKIN) kernel radii so that h may grow by that much
-#: during the density iteration without a new search.
-SKIN = 0.05
 
 
 class NonFiniteError(FloatingPointError):
@@ -109,24 +116,55 @@ class Simulation:
         self.timings = {"tree": 0.0, "density": 0.0, "forces": 0.0, "integrate": 0.0}
         self.density_iterations = 0
         self._stop_requested = False
+        #: inactive particles woken by the limiter in the last substep
+        self.woken = 0
         self.stopped_by_signal = False
         #: the last complete snapshot of this run (the restart file before the first write)
         self.last_snapshot: Path | None = None
         self._on_snapshot = None
         if rp.threads > 0:
             numba.set_num_threads(rp.threads)
+        #: particle updates (derivative evaluations) of the last step and of the whole run
+        self.updates = 0
+        self.total_updates = 0
+        #: the block-step clock with individual steps, None with global ones
+        self.clock = None
+        if rp.timestepping == "individual":
+            self._check_block_steps()
+            shift = None if rp.limiter_factor == 0 else int(rp.limiter_factor).bit_length() - 1
+            self.clock = BlockClock(self.state.n, rp.max_bins, shift)
         if restart is None:
             for module in self.modules:
                 module.initialise(self.state)
             self.compute_derivatives()
-            self.dt = self.timestep()
+            if self.clock is None:
+                self.dt = self.timestep()
+            else:
+                self._particle_criteria(self.derivs.active)
         else:
             self._load_restart(restart)
 
+    def _check_block_steps(self) -> None:
+        """Refuse individual steps, before any work, for what runs on global steps only."""
+        slow = [m.name for m in self.modules if not type(m).block_steps]
+        if slow:
+            raise ValueError(
+                f"run.timestepping = 'individual': module(s) {', '.join(slow)} run on "
+                "global steps only; set run.timestepping = 'global'"
+            )
+        if self.setup.after_step is not None:
+            raise ValueError(
+                f"run.timestepping = 'individual': setup {self.config.setup_name!r} applies a "
+                "boundary condition after every global step; set run.timestepping = 'global'"
+            )
+
     # --- one evaluation of every derivative --------------------------------------------
-    def compute_derivatives(self) -> None:
-        """Neighbours, density and all module derivatives at the current state."""
+    def compute_derivatives(self, active: np.ndarray | None = None) -> None:
+        """Neighbours, density and all module derivatives at the current state, for every
+        particle or for the indices ``active`` (block steps: the others keep theirs)."""
         state, box, timings = self.state, self.box, self.timings
+        if active is None:
+            active = np.arange(state.n, dtype=np.int64)
         t0 = _time.perf_counter()
         tree = build_tree(state.x, self.ndim, box)
         search_radius = self.kernel.radius * state.h * (1.0 + SKIN)
@@ -147,7 +185,14 @@ class Simulation:
             t2 = _time.perf_counter()
             timings["tree"] += t2 - t0
             iterations, outside = solve_density(
-                state, nbrs, self.kernel, self.hfact, box, self.run_params.htol, search_radius
+                state,
+                nbrs,
+                self.kernel,
+                self.hfact,
+                box,
+                self.run_params.htol,
+                search_radius,
+                active=active,
             )
             t0 = _time.perf_counter()
             timings["density"] += t0 - t2
@@ -159,7 +204,13 @@ class Simulation:
             )
         self.density_iterations = int(iterations.max()) if iterations.size else 0
         self.nbrs = nbrs
-        self.derivs.zero()
+        self.derivs.active = active
+        if active.shape[0] == state.n:
+            self.derivs.zero()
+        else:
+            self.derivs.zero_rows(active)
+        self.updates = int(active.shape[0])
+        self.total_updates += self.updates
         for module in self.modules:
             module.prepare(state)
         for module in self.modules:
@@ -180,7 +231,247 @@ class Simulation:
         )
         for module in self.modules:
             dt = min(dt, module.timestep(self.state, self.derivs))
+        floor = self.dtout / 2.0**rp.max_bins
+        if dt < floor:
+            self._particle_criteria(np.flatnonzero(active).astype(np.int64))
+            self._report_collapse(int(np.argmin(self._dt_crit)), self._dt_crit, self._which)
         return dt
+
+    # --- per-particle criteria and block steps ------------------------------------------------
+    def criterion_names(self) -> tuple:
+        """Names of the time-step criteria, by the index the per-particle criteria use."""
+        return CRITERIA + tuple(m.name for m in self.modules)
+
+    def _particle_criteria(self, idx: np.ndarray) -> None:
+        """dt allowed to each particle in ``idx`` by every criterion, and which set it."""
+        rp, state, derivs = self.run_params, self.state, self.derivs
+        clock = self.clock
+        if clock is None:
+            if getattr(self, "_dt_crit", None) is None or self._dt_crit.shape[0] != state.n:
+                self._dt_crit = np.full(state.n, np.inf)
+                self._which = np.zeros(state.n, dtype=np.int8)
+            dt_crit, which = self._dt_crit, self._which
+        else:
+            dt_crit, which = clock.dt_crit, clock.criterion
+        hydro_timestep_particles(
+            state.h, derivs.signal_speed, derivs.a, idx, rp.courant, rp.force_factor, dt_crit, which
+        )
+        for index, module in enumerate(self.modules, start=len(CRITERIA)):
+            limit = module.timestep_particles(state, derivs, idx)
+            if limit is None:
+                limit = np.full(idx.shape[0], module.timestep(state, derivs))
+            sel = dt_crit[idx]
+            lower = limit < sel
+            if lower.any():
+                dt_crit[idx[lower]] = limit[lower]
+                which[idx[lower]] = index
+
+    def _report_collapse(self, a: int, dt_crit, which) -> None:
+        """Stop with the particle whose step fell below the floor, and why."""
+        s, d = self.state, self.derivs
+        floor = (self.clock.block if self.clock is not None else self.dtout) / 2.0 ** (
+            self.run_params.max_bins
+        )
+        name = self.criterion_names()[int(which[a])]
+        raise TimestepCollapse(
+            f"time step collapsed at step {self.step_count} (t = {self.time:.6g}): particle "
+            f"index {a}, id {int(s.ids[a])} needs dt = {dt_crit[a]:.3e} by the {name} "
+            f"criterion, below the smallest step {floor:.3e} (output interval / "
+            f"2^run.max_bins, max_bins = {self.run_params.max_bins}); its h = {s.h[a]:.3e}, "
+            f"rho = {s.rho[a]:.3e}, u = {s.u[a]:.3e}, signal speed = "
+            f"{d.signal_speed[a]:.3e}, |a| = {float(np.sqrt(np.sum(d.a[a] ** 2))):.3e}"
+        )
+
+    def _evolved_named(self):
+        """(name, values, rate) of every evolved field (``u`` and module fields)."""
+        out = [("u", self.state.u, self.derivs.dudt)]
+        for name, rate in self.derivs.rates.items():
+            out.append((name, self.state.fields[name], rate))
+        return out
+
+    def _start_steps(self, idx: np.ndarray, everyone: bool) -> None:
+        """Bins, limiter, wake-ups and opening kicks of the particles ``idx`` whose steps
+        start now (block steps)."""
+        clock, state = self.clock, self.state
+        n = state.n
+        period = self.box.period_array()
+        wanted = np.zeros(n, dtype=np.int64)
+        _blocks.bins_from_criteria(clock.dt_crit, idx, clock.block, clock.max_bins, wanted)
+        limit = np.zeros(n, dtype=np.int64)
+        nbrs = self.nbrs
+        if clock.shift is not None:
+            if nbrs is None:
+                nbrs = self._limiter_neighbours()
+            source = wanted if everyone else clock.bins
+            _blocks.neighbour_limit(
+                idx,
+                source,
+                state.x,
+                state.h,
+                nbrs.indptr,
+                nbrs.indices,
+                period,
+                self.kernel.kid,
+                clock.shift,
+                limit,
+            )
+        deepest = _blocks.start_steps(
+            idx,
+            clock.bins,
+            wanted,
+            limit,
+            clock.dt_step,
+            clock.block,
+            np.int64(clock.ti),
+            clock.max_bins,
+            clock.ti_begin,
+            clock.ti_end,
+        )
+        if deepest > clock.max_bins:
+            bad = idx[np.argmax(wanted[idx])]
+            self._report_collapse(int(bad), clock.dt_crit, clock.criterion)
+        woken = np.zeros(0, dtype=np.int64)
+        old_end = woken
+        if clock.shift is not None:
+            required = np.zeros(n, dtype=np.int64)
+            _blocks.wake_requirements(
+                idx,
+                clock.bins,
+                state.x,
+                state.h,
+                nbrs.indptr,
+                nbrs.indices,
+                period,
+                self.kernel.kid,
+                clock.shift,
+                required,
+            )
+            woken = np.empty(n, dtype=np.int64)
+            old_end = np.empty(n, dtype=np.int64)
+            count = _blocks.wake(
+                required,
+                clock.bins,
+                np.int64(clock.ti),
+                clock.max_bins,
+                clock.ti_begin,
+                clock.ti_end,
+                woken,
+                old_end,
+            )
+            woken, old_end = woken[:count], old_end[:count]
+        unit = clock.unit
+        kicked = state.active_mask()
+        _blocks.open_kick(
+            clock.v_half, state.v, self.derivs.a, idx, clock.ti_begin, clock.ti_end, unit, kicked
+        )
+        if woken.shape[0]:
+            _blocks.rekick(clock.v_half, self.derivs.a, woken, old_end, clock.ti_end, unit, kicked)
+        for name, values, rate in self._evolved_named():
+            half = clock.half.get(name)
+            if half is None or half.shape != values.shape:
+                half = clock.half[name] = values.copy()
+            _blocks.open_kick(
+                as_rows(half),
+                as_rows(values),
+                as_rows(rate),
+                idx,
+                clock.ti_begin,
+                clock.ti_end,
+                unit,
+                kicked,
+            )
+            if woken.shape[0]:
+                _blocks.rekick(
+                    as_rows(half), as_rows(rate), woken, old_end, clock.ti_end, unit, kicked
+                )
+        clock.dt_step[idx] = unit * (clock.ti_end[idx] - clock.ti_begin[idx])
+        if woken.shape[0]:
+            clock.dt_step[woken] = unit * (clock.ti_end[woken] - clock.ti_begin[woken])
+        self.woken = int(woken.shape[0])
+
+    def _limiter_neighbours(self):
+        """A neighbour list of the current state for the limiter, where the run holds none
+        (the first block after a restart); the limiter tests the SPH pair criterion
+        itself, so any list holding every pair gives the same bins."""
+        tree = build_tree(self.state.x, self.ndim, self.box)
+        return find_neighbours(
+            tree, self.state.x, self.kernel.radius * self.state.h * (1.0 + SKIN), self.box
+        )
+
+    def _start_block(self) -> None:
+        """Start a block at the current time: every particle starts a step."""
+        clock = self.clock
+        clock.t0 = self.time
+        clock.block = min(self.next_output_time, self.tmax) - self.time
+        clock.t_end = min(self.next_output_time, self.tmax)
+        clock.ti = 0
+        clock.in_block = True
+        everyone = np.arange(self.state.n, dtype=np.int64)
+        self._start_steps(everyone, everyone=True)
+
+    def substep(self) -> None:
+        """Advance block steps to the next time at which some particle's step ends."""
+        clock, state = self.clock, self.state
+        t0 = _time.perf_counter()
+        every = self.run_params.reorder_every
+        if every > 0 and self.step_count > 0 and self.step_count % every == 0:
+            self.reorder()
+        if not clock.in_block:
+            self._start_block()
+        ti_next = int(clock.ti_end.min())
+        t_next = clock.time_at(ti_next, clock.t_end)
+        _blocks.drift_all(state.x, clock.v_half, t_next - self.time)
+        self.box.wrap(state.x)
+        clock.ti = ti_next
+        unit = clock.unit
+        kicked = state.active_mask()
+        ti = np.int64(ti_next)
+        _blocks.predict(
+            state.v, clock.v_half, self.derivs.a, ti, clock.ti_begin, clock.ti_end, unit, kicked
+        )
+        for name, values, rate in self._evolved_named():
+            _blocks.predict(
+                as_rows(values),
+                as_rows(clock.half[name]),
+                as_rows(rate),
+                ti,
+                clock.ti_begin,
+                clock.ti_end,
+                unit,
+                kicked,
+            )
+        active = np.flatnonzero(clock.ti_end == ti_next).astype(np.int64)
+        self.timings["integrate"] += _time.perf_counter() - t0
+        self.compute_derivatives(active)
+        t0 = _time.perf_counter()
+        _blocks.close_kick(
+            state.v, clock.v_half, self.derivs.a, active, clock.ti_begin, clock.ti_end, unit, kicked
+        )
+        for name, values, rate in self._evolved_named():
+            half = clock.half.get(name)
+            if half is None or half.shape != values.shape:
+                # a rate that appeared in this evaluation (a module's first): no kick yet
+                clock.half[name] = values.copy()
+                continue
+            _blocks.close_kick(
+                as_rows(values),
+                as_rows(half),
+                as_rows(rate),
+                active,
+                clock.ti_begin,
+                clock.ti_end,
+                unit,
+                kicked,
+            )
+        self._particle_criteria(active)
+        self.dt = t_next - self.time
+        self.time = t_next
+        self.step_count += 1
+        if ti_next == clock.ti_block:
+            clock.in_block = False
+        else:
+            self._start_steps(active, everyone=False)
+        self.timings["integrate"] += _time.perf_counter() - t0
 
     # --- the step ------------------------------------------------------------------------
     def step(self, dt: float) -> None:
@@ -244,6 +535,10 @@ class Simulation:
         order = build_tree(self.state.x, self.ndim, self.box).perm
         self.state.permute(order)
         self.derivs.permute(order)
+        if self.clock is not None:
+            self.clock.permute(order)
+        # the list's indices refer to the old order
+        self.nbrs = None
 
     def _evolved(self):
         """(values, rate) pairs of every evolved scalar field: u and module fields."""
@@ -302,9 +597,12 @@ class Simulation:
         try:
             self._maybe_output(out, write_snapshot)
             while self.time < self.tmax * (1 - 1e-12) and self.step_count < rp.max_steps:
-                dt = min(self.dt, self.next_output_time - self.time, self.tmax - self.time)
-                self.step(dt)
-                self.dt = self.timestep()
+                if self.clock is not None:
+                    self.substep()
+                else:
+                    dt = min(self.dt, self.next_output_time - self.time, self.tmax - self.time)
+                    self.step(dt)
+                    self.dt = self.timestep()
                 if log is not None and self.step_count % rp.log_every == 0:
                     log.write(self)
                 if progress is not None:
@@ -361,6 +659,23 @@ class Simulation:
         self.dt = float(data["dt"])
         self.snapshot_index = int(data["snapshot_index"])
         self.next_output_time = float(data["next_output_time"])
+        saved = data.get("block_steps")
+        if self.clock is not None and saved is not None:
+            clock = self.clock
+            for name in ("bins", "ti_begin", "ti_end", "dt_crit", "dt_step", "v_half"):
+                setattr(clock, name, np.ascontiguousarray(saved[name]))
+            clock.criterion = np.ascontiguousarray(saved["criterion"], dtype=np.int8)
+            clock.half = {k: np.ascontiguousarray(v) for k, v in saved["half"].items()}
+            clock.block, clock.t0, clock.t_end = (float(saved[k]) for k in ("block", "t0", "t_end"))
+            clock.ti = int(saved["ti"])
+            clock.in_block = bool(saved["in_block"])
+            if saved["active"] is not None:
+                self.derivs.active = np.ascontiguousarray(saved["active"], dtype=np.int64)
+        elif self.clock is not None:
+            # a snapshot of a run on global steps holds no per-particle criteria: evaluate
+            # them (the run goes on from here on block steps)
+            self.compute_derivatives()
+            self._particle_criteria(self.derivs.active)
         for module in self.modules:
             for spec in module.fields():
                 if spec.name not in self.state.fields:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import pytest
+
 from ashfall.analysis.norms import shock_radius_peak
 from ashfall.setups import sedov
 
@@ -9,8 +11,9 @@ from ashfall.setups import sedov
 RADIUS_TOL = 0.02
 
 
-def test_sedov_shock_radius(run_setup):
-    sim = run_setup("sedov", nx=32)
+@pytest.mark.parametrize("timestepping", ["global", "individual"])
+def test_sedov_shock_radius(run_setup, timestepping):
+    sim = run_setup("sedov", nx=32, timestepping=timestepping)
     p = sim.config.sections["setup"]
     r_exact = sedov.exact(p, sim.time)["shock_radius"]
     r_sph = shock_radius_peak(sim.state)

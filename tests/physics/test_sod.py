@@ -33,9 +33,13 @@ def sod_errors(sim) -> dict:
     }
 
 
-@pytest.fixture(scope="module")
-def sod_1d(run_setup):
-    return {nx: sod_errors(run_setup("sod", ndim=1, nx=nx)) for nx in (512, 1024)}
+@pytest.fixture(scope="module", params=("global", "individual"))
+def sod_1d(run_setup, request):
+    # both kinds of time step are held to the same bars
+    mode = request.param
+    return {
+        nx: sod_errors(run_setup("sod", ndim=1, nx=nx, timestepping=mode)) for nx in (512, 1024)
+    }
 
 
 def test_sod_1d_accuracy(sod_1d):
@@ -58,10 +62,14 @@ def test_sod_1d_convergence(sod_1d):
 KERNEL_3D = {"kernel": "quintic", "hfact": 1.0}
 
 
-@pytest.fixture(scope="module")
-def sod_3d(run_setup):
+@pytest.fixture(scope="module", params=("global", "individual"))
+def sod_3d(run_setup, request):
     # nx = 64 and 128 at CI size (31k and 55k particles); 256 and 512 run in make validate
-    return {nx: sod_errors(run_setup("sod", ndim=3, nx=nx, **KERNEL_3D)) for nx in (64, 128)}
+    mode = request.param
+    return {
+        nx: sod_errors(run_setup("sod", ndim=3, nx=nx, timestepping=mode, **KERNEL_3D))
+        for nx in (64, 128)
+    }
 
 
 def test_sod_3d_slab(sod_3d):

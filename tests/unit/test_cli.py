@@ -297,11 +297,12 @@ def test_conservation_log(tmp_path):
     lines = path.read_text().splitlines()
     header = lines[0].split()[1:]
     assert header[:4] == ["time[5*s]", "step", "dt[5*s]", "mass[3*g]"]
-    assert header[-2:] == ["E_rad[0.48*erg]", "E_tot[0.48*erg]"]  # 3 g (2 cm / 5 s)^2
+    assert header[-3:] == ["E_rad[0.48*erg]", "E_tot[0.48*erg]", "updates"]  # 3 g (2 cm / 5 s)^2
     rows = np.loadtxt(path)
     assert rows.shape == (2, len(header))
     col = {name.split("[")[0]: rows[:, i] for i, name in enumerate(header)}
     assert list(col["step"]) == [3, 4]
+    assert list(col["updates"]) == [sim.state.n] * 2
     np.testing.assert_allclose(col["mass"], 1.0)
     np.testing.assert_allclose(col["p_x"], 2.0)
     np.testing.assert_allclose(col["L_z"], -2.0)

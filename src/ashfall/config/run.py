@@ -28,3 +28,21 @@ class RunParams:
         10, "store particles in tree order every N steps, for memory locality (0: never)", lo=0
     )
     threads: int = param(0, "number of threads (0: numba's default)", lo=0)
+    timestepping: str = param(
+        "global",
+        "time steps: one for all particles (global) or power-of-two block steps per particle "
+        "(individual)",
+        choices=("global", "individual"),
+    )
+    limiter_factor: int = param(
+        2,
+        "with individual steps, no particle's step more than this times a neighbour's "
+        "(Saitoh & Makino 2009; 0: no limiter)",
+        choices=(0, 2, 4, 8, 16),
+    )
+    max_bins: int = param(
+        30,
+        "deepest time-step bin: steps below (output interval) / 2^max_bins stop the run",
+        lo=1,
+        hi=56,
+    )

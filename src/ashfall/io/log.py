@@ -7,7 +7,10 @@ cgs value of the code unit (``mass[1.989e+33*g]``), so that the file reads with
     # time[1*s] step dt[1*s] mass[1*g] p_x[1*g*cm/s] ... E_kin[1*erg] E_therm[1*erg] E_tot[1*erg]
 
 Module energy terms (radiation, magnetic, potential, ...) come in a dict and are added to the
-total; their names are fixed by the first row written.
+total; their names are fixed by the first row written. The last column, ``updates``, is the
+number of particles whose derivatives the step computed (all of them on global steps, the
+active ones on block steps); on block steps a trailing comment gives the bin histogram,
+``# bins k:count ...`` (bin k takes steps of block / 2^k), which ``numpy.loadtxt`` skips.
 """
 
 from __future__ import annotations
@@ -122,6 +125,7 @@ class ConservationLog:
         cols = [f"{name}{self._unit(exps, unit)}" for name, exps, unit in COLUMNS]
         cols += [f"{name}{self._unit(*_ENERGY)}" for name in extra]
         cols.append(f"E_tot{self._unit(*_ENERGY)}")
+        cols.append("updates")
         return "# " + " ".join(cols)
 
     def write(self, sim, extra: dict | None = None) -> None:
@@ -137,10 +141,30 @@ class ConservationLog:
         """
         if extra is None:
             extra = module_energies(sim)
-        self.write_state(sim.time, sim.step_count, sim.dt, sim.state, extra)
+        clock = getattr(sim, "clock", None)
+        self.write_state(
+            sim.time,
+            sim.step_count,
+            sim.dt,
+            sim.state,
+            extra,
+            updates=getattr(sim, "updates", None),
+            bins=None if clock is None else clock.histogram(),
+        )
 
-    def write_state(self, time: float, step: int, dt: float, state, extra: dict | None = None):
-        """Write one row from the state's arrays."""
+    def write_state(
+        self,
+        time: float,
+        step: int,
+        dt: float,
+        state,
+        extra: dict | None = None,
+        *,
+        updates: int | None = None,
+        bins=None,
+    ):
+        """Write one row from the state's arrays; ``updates`` defaults to every particle,
+        ``bins`` (particles per time-step bin) to none."""
         extra = dict(extra or {})
         if self._extra is None:
             self._extra = tuple(extra)
@@ -156,7 +180,13 @@ class ConservationLog:
         terms = [float(extra[name]) for name in self._extra]
         total = q["E_kin"] + q["E_therm"] + sum(terms)
         numbers = " ".join(f"{v: .15e}" for v in [*values, *terms, total])
-        self._put(f"{float(time): .15e} {int(step):d} {float(dt): .15e} {numbers}\n")
+        updates = state.n if updates is None else int(updates)
+        occupied = ""
+        if bins is not None:
+            occupied = "  # bins " + " ".join(f"{k}:{c}" for k, c in enumerate(bins) if c > 0)
+        self._put(
+            f"{float(time): .15e} {int(step):d} {float(dt): .15e} {numbers} {updates:d}{occupied}\n"
+        )
 
     def _put(self, line: str) -> None:
         try:

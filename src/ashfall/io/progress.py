@@ -60,6 +60,7 @@ class ProgressBar:
         self._updates = 0
         self._drawn = False
         self._last: tuple[float, int] | None = None
+        self._bins = ""
 
     def line(self, time: float, step: int, elapsed: float) -> str:
         """The text of the bar for simulated time ``time`` after ``elapsed`` wall seconds."""
@@ -71,7 +72,7 @@ class ProgressBar:
         eta = elapsed * (1.0 - frac) / frac if frac > 0 else float("inf")
         return (
             f"[{bar}] {100 * frac:5.1f}%  t = {time:.4g}/{self.tmax:.4g}  step {step}  "
-            f"{rate:.3g} particle-updates/s  ETA {_clock(eta)}"
+            f"{self._bins}{rate:.3g} particle-updates/s  ETA {_clock(eta)}"
         )
 
     def update(
@@ -82,14 +83,21 @@ class ProgressBar:
         Parameters
         ----------
         sim : Simulation or alike, optional
-            Supplies ``time``, ``step_count`` and ``state.n``.
+            Supplies ``time``, ``step_count`` and the particle updates of the step
+            (``updates``, else ``state.n``); on block steps (``clock``) the line also shows
+            the active particles and the bins in use.
         time, step, n : optional
             The same, given directly (override ``sim``).
         """
         if sim is not None:
             time = sim.time if time is None else time
             step = sim.step_count if step is None else step
-            n = sim.state.n if n is None else n
+            n = getattr(sim, "updates", sim.state.n) if n is None else n
+            clock = getattr(sim, "clock", None)
+            if clock is not None:
+                bins = clock.bins
+                span = f"{int(bins.min())}-{int(bins.max())}" if bins.size else "-"
+                self._bins = f"active {int(n)}  bins {span}  "
         step = int(step or 0)
         self._updates += int(n or 0)
         self._last = (float(time or 0.0), step)

@@ -579,6 +579,9 @@ def _write(f: h5py.File, sim, checksums: bool = True) -> None:
         rates = r.create_group("Rates")
         for name, arr in derivs.rates.items():
             _create(rates, name, np.asarray(arr), checksums)
+    clock = getattr(sim, "clock", None)
+    if clock is not None:
+        _write_clock(r.create_group("BlockSteps"), clock, derivs, checksums)
     rp = r.create_group("Parameters", track_order=True)
     for key, value in typed.items():
         if isinstance(value, str):
@@ -595,6 +598,37 @@ def _write(f: h5py.File, sim, checksums: bool = True) -> None:
     ru = r.create_group("UnusedParameters", track_order=True)
     for key, value in (getattr(config, "unused", None) or {}).items():
         ru.attrs[key] = _bytes(value)
+
+
+#: The per-particle arrays of the block-step clock a restart needs (BlockClock attributes).
+_CLOCK_ARRAYS = ("bins", "ti_begin", "ti_end", "dt_crit", "criterion", "dt_step", "v_half")
+_CLOCK_SCALARS = ("block", "t0", "t_end", "ti", "in_block", "max_bins")
+
+
+def _write_clock(group, clock, derivs, checksums: bool) -> None:
+    """The block-step clock (``Restart/BlockSteps``): with it a run restarts bitwise at any
+    step, in the middle of a block too."""
+    for name in _CLOCK_ARRAYS:
+        _create(group, name, getattr(clock, name), checksums)
+    half = group.create_group("Half")
+    for name, arr in clock.half.items():
+        _create(half, name, arr, checksums)
+    for name in _CLOCK_SCALARS:
+        value = getattr(clock, name)
+        exact = isinstance(value, (bool, int, np.integer, np.bool_))
+        group.attrs[name] = _arr(value, np.int64 if exact else np.float64)
+    if derivs is not None:
+        _create(group, "active", np.asarray(derivs.active, dtype=np.int64), checksums)
+
+
+def _read_clock(group) -> dict:
+    """What :func:`_write_clock` wrote, as a dict (arrays, ``half`` and the scalars)."""
+    out = {name: _read(group[name]) for name in _CLOCK_ARRAYS}
+    out["half"] = {k: _read(v) for k, v in group["Half"].items()}
+    for name in _CLOCK_SCALARS:
+        out[name] = _scalar(group.attrs[name])
+    out["active"] = _read(group["active"]) if "active" in group else None
+    return out
 
 
 def _dataset(
@@ -1148,6 +1182,7 @@ def read_restart(path) -> dict:
         accel = _read(r["Accelerations"]) if "Accelerations" in r else np.zeros((snap.n, 3))
         dudt = _read(r["InternalEnergyRates"]) if "InternalEnergyRates" in r else np.zeros(snap.n)
         rates = {k: _read(v) for k, v in r["Rates"].items()} if "Rates" in r else {}
+        clock = _read_clock(r["BlockSteps"]) if "BlockSteps" in r else None
         ptype = _read(r["ParticleTypes"])
         scalars = {
             "time": float(_scalar(ra["Time"])),
@@ -1186,6 +1221,7 @@ def read_restart(path) -> dict:
         "a": accel,
         "dudt": dudt,
         "rates": rates,
+        "block_steps": clock,
         **scalars,
         "params": params,
         "unused": dict(snap.unused),

@@ -18,11 +18,13 @@ pattern in :mod:`ashfall.neighbours.walk`).
 # cache checks only the file that defines a function, not the files of the functions it
 # calls (which it compiles in), so after editing one of these modules delete the package's
 # __pycache__ for its callers to be compiled again.
+from ashfall.neighbours.density import SKIN
 from ashfall.neighbours.search import NeighbourList, find_neighbours, neighbour_search_cost
 from ashfall.neighbours.tree import DEFAULT_LEAF_SIZE, Tree, build_tree
 
 __all__ = [
     "DEFAULT_LEAF_SIZE",
+    "SKIN",
     "NeighbourList",
     "Tree",
     "build_tree",

@@ -14,6 +14,9 @@ from numba import njit, prange
 from ashfall.kernels._shapes import NORMS, RADII, kernel_shape
 from ashfall.neighbours._periodic import separation
 
+#: Neighbour lists are built out to (1 + SKIN) kernel radii, so that h may grow by that much
+#: during the density iteration without a new search.
+SKIN = 0.05
 #: Newton-Raphson iterations before a particle falls back to bisection.
 _MAX_NEWTON = 30
 #: Bisection steps after that (each halves the bracket).
@@ -63,10 +66,11 @@ def solve_density_kernel(
     ndim,
     hfact,
     tol,
+    active,
     iterations,
     outside,
 ):
-    """Solve for h, rho and Omega of every particle, in place (gather form).
+    """Solve for h, rho and Omega of the particles in ``active``, in place (gather form).
 
     Parameters
     ----------
@@ -87,16 +91,19 @@ def solve_density_kernel(
         Kernel id and dimension.
     hfact, tol : float
         h_fact and the relative tolerance |dh|/h at which the iteration stops.
+    active : ndarray of int64
+        Indices of the particles to solve for (all of them with global time steps; those
+        whose step ends now with block steps). The others keep h, rho and Omega.
     iterations : ndarray of int (n,)
         Out: iterations used per particle.
     outside : ndarray of uint8 (n,)
         Out: 1 where the solution needs neighbours beyond the search radius (the caller grows
         the radius and solves again).
     """
-    n = x.shape[0]
     norm = NORMS[kid, ndim - 1]
     radius = RADII[kid]
-    for a in prange(n):
+    for i in prange(active.shape[0]):
+        a = active[i]
         ha = h[a]
         rho_h_coef = m[a] * hfact**ndim
         it = 0
@@ -167,8 +174,8 @@ def solve_density_kernel(
         outside[a] = 1 if capped or radius * ha > search_radius[a] else 0
 
 
-def solve_density(state, nbrs, kernel, hfact, box, tol, search_radius):
-    """Solve h, rho, Omega for every particle in place.
+def solve_density(state, nbrs, kernel, hfact, box, tol, search_radius, active=None):
+    """Solve h, rho, Omega in place for every particle, or for the indices ``active``.
 
     Returns
     -------
@@ -180,6 +187,8 @@ def solve_density(state, nbrs, kernel, hfact, box, tol, search_radius):
     n = state.n
     iterations = np.zeros(n, dtype=np.int32)
     outside = np.zeros(n, dtype=np.uint8)
+    if active is None:
+        active = np.arange(n, dtype=np.int64)
     solve_density_kernel(
         state.x,
         state.m,
@@ -196,6 +205,7 @@ def solve_density(state, nbrs, kernel, hfact, box, tol, search_radius):
         kernel.ndim,
         float(hfact),
         float(tol),
+        active,
         iterations,
         outside,
     )

@@ -25,12 +25,26 @@ class PhysicsModule:
         own phase. A phase that no module lists gets rows of its own phase only
         (``NeighbourList.own_phase_only``): shorter lists. None, the default, reads every
         row whole, so a module that does not say keeps every row whole.
+    block_steps : bool
+        True if the module works on block time steps (``run.timestepping = "individual"``):
+        ``compute_derivatives`` writes the rows of ``derivs.active`` only and leaves the
+        others (inactive particles keep the rates of their step's start, and enter the
+        active particles' sums with their predicted values); ``prepare`` may run for every
+        particle; ``timestep_particles`` gives its criterion per particle. A module that
+        does not say runs on global steps only, and a run with it refuses individual ones.
+    halo_fields : tuple of str
+        The fields its neighbour loops read from the neighbours (not from the particle
+        itself): what a distributed run exchanges for the neighbours held by another rank.
+        Field names as in snapshots (``position``, ``velocity``, ``mass``, ``density``,
+        ``smoothing_length``, ``internal_energy``, ``omega``) and the module fields.
     """
 
     name = "base"
     Params = None
     requires: tuple = ()
     other_phase_rows: tuple | None = None
+    block_steps: bool = False
+    halo_fields: tuple = ()
 
     def __init__(self, params, *, ndim, kernel, units):
         self.params = params
@@ -63,6 +77,12 @@ class PhysicsModule:
     def timestep(self, state: ParticleState, derivs: Derivatives) -> float:
         """The largest stable time step this module allows."""
         return float("inf")
+
+    def timestep_particles(self, state: ParticleState, derivs: Derivatives, idx):
+        """This module's time-step criterion for the particles ``idx`` (an array of their
+        largest stable steps), or None where it has none per particle: block steps then
+        apply :meth:`timestep` to every particle."""
+        return None
 
     def energies(self, state: ParticleState) -> dict:
         """Energy terms of this module for the conservation log ({name: value})."""

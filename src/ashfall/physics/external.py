@@ -61,8 +61,10 @@ class ExternalGravity(PhysicsModule):
     """
 
     Params = ExternalGravityParams
-    # a force per particle: no neighbours
+    # a force per particle: no neighbours, so no halo; on block steps the active rows only
     other_phase_rows = ()
+    block_steps = True
+    halo_fields = ()
 
     def __init__(self, params: ExternalGravityParams, *, ndim, kernel, units):
         super().__init__(params, ndim=ndim, kernel=kernel, units=units)
@@ -87,7 +89,11 @@ class ExternalGravity(PhysicsModule):
         return g
 
     def compute_derivatives(self, state, nbrs, box, derivs):
-        derivs.a += self.acceleration(state)
+        active = derivs.active
+        if active.shape[0] == state.n:
+            derivs.a += self.acceleration(state)
+        else:
+            derivs.a[active] += self.acceleration(state)[active]
 
     def timestep(self, state, derivs):
         if self.params.omega <= 0.0:

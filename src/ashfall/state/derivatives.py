@@ -18,6 +18,11 @@ class Derivatives:
         Derivatives of module-owned evolved fields, keyed by field name.
     signal_speed : ndarray, shape (n,)
         Maximum signal speed seen by each particle (for the Courant condition).
+    active : ndarray of int64
+        Indices of the particles whose rates the current evaluation computes: all of them on
+        global steps, those whose step ends now on block steps. A module writes the rows of
+        these only; the rows of the others hold the rates of their own step's start, which
+        the integrator predicts and kicks them with.
     """
 
     def __init__(self, n: int):
@@ -25,6 +30,7 @@ class Derivatives:
         self.dudt = np.zeros(n)
         self.signal_speed = np.zeros(n)
         self.rates: dict[str, np.ndarray] = {}
+        self.active = np.arange(n, dtype=np.int64)
 
     def rate(self, name: str, shape) -> np.ndarray:
         """The derivative array of an evolved module field, allocated on first use."""
@@ -39,6 +45,18 @@ class Derivatives:
         self.signal_speed = np.ascontiguousarray(self.signal_speed[order])
         for name, arr in self.rates.items():
             self.rates[name] = np.ascontiguousarray(arr[order])
+        # the evaluation's particles by their new indices
+        where = np.empty_like(order)
+        where[order] = np.arange(order.shape[0], dtype=order.dtype)
+        self.active = np.sort(where[self.active]).astype(np.int64)
+
+    def zero_rows(self, idx: np.ndarray) -> None:
+        """Zero the rows of the particles ``idx`` (before the modules add into them)."""
+        self.a[idx] = 0.0
+        self.dudt[idx] = 0.0
+        self.signal_speed[idx] = 0.0
+        for arr in self.rates.values():
+            arr[idx] = 0.0
 
     def zero(self) -> None:
         self.a[:] = 0.0

@@ -307,8 +307,7 @@ class SuperparticleDust(DustScheme):
     def _neighbours(self, state, box):
         """A symmetric neighbour list of the current state (after a restart, when the
         simulation holds none yet)."""
-        from ashfall.neighbours import build_tree, find_neighbours
-        from ashfall.simulation import SKIN
+        from ashfall.neighbours import SKIN, build_tree, find_neighbours
 
         tree = build_tree(state.x, self.ndim, box)
         return find_neighbours(

@@ -70,6 +70,7 @@ def force_kernel(
     beta,
     alpha_u,
     evolve_u,
+    active,
     accel,
     dudt,
     divv,
@@ -88,12 +89,13 @@ def force_kernel(
 
     Also returns div v (Price 2012, eq. 31 with the grad-h term) and the largest pairwise
     signal speed max_b [max(c_a, c_b) + beta max(-v_ab.r_hat, 0)] for the Courant condition.
-    Each iteration writes only particle a: no races, and the result is independent of the
-    thread count. The per-particle factors come from :func:`particle_factors`.
+    Computed for the particles in ``active`` (indices); the rows of the others are left as
+    they are. Each iteration writes only particle a: no races, and the result is independent
+    of the thread count. The per-particle factors come from :func:`particle_factors`.
     """
-    n = x.shape[0]
     radius = RADII[kid]
-    for a in prange(n):
+    for i in prange(active.shape[0]):
+        a = active[i]
         if phase[a] != 0:
             # pressure forces act between gas particles only (dust is pressureless)
             accel[a, 0] = 0.0
@@ -186,9 +188,11 @@ def force_kernel(
 
 
 @njit(parallel=True, cache=True)
-def switch_rate_kernel(alpha, alpha_min, alpha_max, divv, h, sound_speed, decay, rate):
-    """d alpha/dt of every particle (Morris & Monaghan 1997; see formulas.morris_monaghan_rate)."""
-    for a in prange(alpha.shape[0]):
+def switch_rate_kernel(alpha, alpha_min, alpha_max, divv, h, sound_speed, decay, active, rate):
+    """d alpha/dt of the particles in ``active`` (Morris & Monaghan 1997; see
+    formulas.morris_monaghan_rate)."""
+    for i in prange(active.shape[0]):
+        a = active[i]
         rate[a] = morris_monaghan_rate(
             alpha[a], alpha_min, alpha_max, divv[a], h[a], sound_speed[a], decay
         )

@@ -25,11 +25,29 @@ class Hydro(PhysicsModule):
 
     Owns the fields alpha (evolved when the switch is on), pressure, sound_speed and
     velocity_divergence.
+
+    On block steps: derivatives (acceleration, du/dt, d alpha/dt, div v, signal speed) of
+    the active particles only (``derivs.active``); the EOS runs for every particle, so
+    that inactive neighbours enter with the pressure of their predicted u. Its time-step
+    criteria (Courant, force) are the engine's own (:mod:`ashfall.integrate.timestep`).
     """
 
     Params = HydroParams
     # density and pressure forces sum over each particle's own phase
     other_phase_rows = ()
+    block_steps = True
+    halo_fields = (
+        "position",
+        "velocity",
+        "mass",
+        "internal_energy",
+        "density",
+        "smoothing_length",
+        "omega",
+        "pressure",
+        "sound_speed",
+        "alpha",
+    )
 
     def __init__(self, params: HydroParams, *, ndim, kernel, units):
         super().__init__(params, ndim=ndim, kernel=kernel, units=units)
@@ -62,9 +80,10 @@ class Hydro(PhysicsModule):
 
     def compute_derivatives(self, state, nbrs, box, derivs):
         p = self.params
-        accel = np.empty((state.n, 3))
-        dudt = np.empty(state.n)
-        vsig = np.empty(state.n)
+        # zero rows for the inactive particles, whose derivatives the sums below leave alone
+        accel = np.zeros((state.n, 3))
+        dudt = np.zeros(state.n)
+        vsig = np.zeros(state.n)
         divv = state["velocity_divergence"]
         h_inv, grad_norm, omega_rho, p_term = (np.empty(state.n) for _ in range(4))
         _kernels.particle_factors(
@@ -102,6 +121,7 @@ class Hydro(PhysicsModule):
             p.beta,
             p.alpha_u if self.evolve_u else 0.0,
             self.evolve_u,
+            derivs.active,
             accel,
             dudt,
             divv,
@@ -121,6 +141,7 @@ class Hydro(PhysicsModule):
                 state.h,
                 state["sound_speed"],
                 p.decay,
+                derivs.active,
                 rate,
             )
 

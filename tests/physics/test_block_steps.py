@@ -1,0 +1,133 @@
+"""Block (individual) time steps: the Saitoh & Makino (2009) cold-gas blast, restarts in the
+middle of a block, the collapse error and the refusals (docs/timesteps.md)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import ashfall
+from ashfall.analysis.norms import shock_radius_peak
+from ashfall.config import resolve_config
+from ashfall.integrate.timestep import TimestepCollapse
+from ashfall.io.log import total_energy
+from ashfall.setups import sedov
+from ashfall.simulation import Simulation
+
+#: Saitoh & Makino's test: a Sedov blast into gas 10^-7 times colder than the default, all
+#: of it one block (no output in between), at 32^3.
+COLD = {"nx": 32, "pressure": 1e-7, "tmax": 0.05, "dtout": 0.05, "progress": False}
+#: Shock radius within 2% of the similarity solution with the limiter (the bar of the global
+#: run, problems.md §H.4).
+RADIUS_TOL = 0.02
+#: Without the limiter the cold gas does not respond to the shock until its own next step:
+#: the shock radius is wrong by far more than the bar (measured -28% at 32^3).
+UNLIMITED_MIN_ERROR = 0.1
+#: Fewer particle updates than global steps by at least this factor.
+MIN_UPDATE_RATIO = 5.0
+#: Total energy error at tmax with the limiter.
+ENERGY_TOL = 1e-3
+
+
+def _cold_blast(**params):
+    sim = Simulation(resolve_config("sedov", **{**COLD, **params}))
+    e0 = total_energy(sim)
+    sim.run()
+    p = sim.config.sections["setup"]
+    radius_error = shock_radius_peak(sim.state) / sedov.exact(p, sim.time)["shock_radius"] - 1
+    energy_error = (total_energy(sim) - e0) / abs(e0)
+    return sim, radius_error, energy_error
+
+
+@pytest.fixture(scope="module")
+def cold_blasts():
+    return {
+        "global": _cold_blast(timestepping="global"),
+        "limited": _cold_blast(timestepping="individual"),
+        "unlimited": _cold_blast(timestepping="individual", limiter_factor=0),
+    }
+
+
+def test_cold_blast_needs_the_limiter(cold_blasts):
+    for name, (sim, radius_error, energy_error) in cold_blasts.items():
+        print(
+            f"{name}: shock radius error {radius_error:+.4f}, energy error {energy_error:+.2e}, "
+            f"updates {sim.total_updates}, steps {sim.step_count}"
+        )
+    _, unlimited, _ = cold_blasts["unlimited"]
+    _, limited, _ = cold_blasts["limited"]
+    assert abs(unlimited) > UNLIMITED_MIN_ERROR
+    assert abs(limited) <= RADIUS_TOL
+
+
+def test_cold_blast_update_count(cold_blasts):
+    ratio = cold_blasts["global"][0].total_updates / cold_blasts["limited"][0].total_updates
+    print(f"global / individual particle updates: {ratio:.2f} (bar {MIN_UPDATE_RATIO})")
+    assert ratio >= MIN_UPDATE_RATIO
+
+
+def test_cold_blast_energy(cold_blasts):
+    energy_error = cold_blasts["limited"][2]
+    print(f"individual steps, energy error {energy_error:+.2e} (bar {ENERGY_TOL})")
+    assert abs(energy_error) <= ENERGY_TOL
+
+
+FIELDS = ("position", "velocity", "internal_energy", "smoothing_length", "density", "alpha")
+
+
+def _assert_same(path_a, path_b):
+    a, b = ashfall.load(path_a), ashfall.load(path_b)
+    assert a.time == b.time and a.step_count == b.step_count
+    for name in FIELDS:
+        np.testing.assert_array_equal(a[name], b[name], err_msg=name)
+
+
+def test_restart_bitwise_with_block_steps(tmp_path):
+    """From a snapshot at an output time and from one written in the middle of a block (a
+    run stopped by max_steps), the resumed run ends bitwise where the uninterrupted one does."""
+    params = {
+        "nx": 12,
+        "pressure": 1e-6,
+        "tmax": 0.02,
+        "dtout": 0.005,
+        "timestepping": "individual",
+        "progress": False,
+    }
+    full = tmp_path / "full"
+    ashfall.run("sedov", out=full, **params)
+    paths = ashfall.snapshots(full)
+    resumed = tmp_path / "resumed"
+    ashfall.run("sedov", out=resumed, restart=paths[2])
+    _assert_same(paths[-1], ashfall.snapshots(resumed)[-1])
+    # stopped after 6 substeps: inside the second block, whose steps are not all done
+    stopped = tmp_path / "stopped"
+    sim = ashfall.run("sedov", out=stopped, max_steps=6, **params)
+    assert sim.clock.in_block
+    again = tmp_path / "again"
+    ashfall.run("sedov", out=again, restart=ashfall.snapshots(stopped)[-1], max_steps=10**9)
+    _assert_same(paths[-1], ashfall.snapshots(again)[-1])
+
+
+def test_collapse_names_particle_and_criterion():
+    sim = Simulation(
+        resolve_config(
+            "sedov", nx=12, dtout=0.05, timestepping="individual", max_bins=2, progress=False
+        )
+    )
+    with pytest.raises(TimestepCollapse, match=r"particle index \d+, id \d+ needs dt .* courant"):
+        sim.run()
+
+
+def test_global_collapse_names_particle():
+    config = resolve_config("sedov", nx=12, dtout=0.05, max_bins=2, progress=False)
+    with pytest.raises(TimestepCollapse, match=r"particle index \d+, id \d+ .* max_bins = 2"):
+        Simulation(config).run()
+
+
+def test_refusals_before_work():
+    with pytest.raises(ValueError, match="limiter_factor"):
+        resolve_config("sedov", limiter_factor=3)
+    with pytest.raises(ValueError, match="timestepping"):
+        resolve_config("sedov", timestepping="adaptive")
+    with pytest.raises(ValueError, match="global steps only"):
+        Simulation(resolve_config("dustybox", timestepping="individual", progress=False))
