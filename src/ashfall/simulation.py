@@ -103,6 +103,8 @@ class Simulation:
         self.state = ic.state
         self.derivs = Derivatives(self.state.n)
         self.nbrs = None  # the neighbour list of the current state, once computed
+        # with block steps, the tree of the last full evaluation, refitted between them
+        self.block_tree = None
         # the neighbour list of the current state is a view into these buffers
         self._neighbour_workspace = NeighbourWorkspace()
         self._own_phase_only = own_phase_rows(self.modules)
@@ -166,7 +168,17 @@ class Simulation:
         if active is None:
             active = np.arange(state.n, dtype=np.int64)
         t0 = _time.perf_counter()
-        tree = build_tree(state.x, self.ndim, box)
+        partial = active.shape[0] < state.n
+        tree = self.block_tree
+        if partial and tree is not None and tree.n == state.n:
+            # block steps between full evaluations: the tree keeps its topology and takes the
+            # drifted positions (node boxes recomputed), a pass over the particles instead of
+            # a sort; it is rebuilt whenever every particle is active
+            tree.refit(state.x)
+        else:
+            tree = build_tree(state.x, self.ndim, box)
+        if self.clock is not None:
+            self.block_tree = tree
         search_radius = self.kernel.radius * state.h * (1.0 + SKIN)
         # rows split by phase where there is more than one (two-fluid dust, sinks): the
         # one-phase sums and the drag each read only their part of a row
@@ -216,7 +228,7 @@ class Simulation:
         for module in self.modules:
             module.compute_derivatives(state, nbrs, box, self.derivs)
         timings["forces"] += _time.perf_counter() - t0
-        self.check_finite()
+        self.check_finite(active if partial else None)
 
     def timestep(self) -> float:
         rp = self.run_params
@@ -537,8 +549,9 @@ class Simulation:
         self.derivs.permute(order)
         if self.clock is not None:
             self.clock.permute(order)
-        # the list's indices refer to the old order
+        # the list's and the tree's indices refer to the old order
         self.nbrs = None
+        self.block_tree = None
 
     def _evolved(self):
         """(values, rate) pairs of every evolved scalar field: u and module fields."""
@@ -548,8 +561,10 @@ class Simulation:
         return pairs
 
     # --- checks ---------------------------------------------------------------------------
-    def check_finite(self) -> None:
-        """Stop with the particle, field and step of the first NaN or infinity."""
+    def check_finite(self, rows: np.ndarray | None = None) -> None:
+        """Stop with the particle, field and step of the first NaN or infinity, among the
+        particles ``rows`` (all by default). Block steps check the active ones: the others'
+        values are predicted from finite ones checked when they were computed."""
         s = self.state
         checks = [
             ("density", s.rho),
@@ -562,11 +577,12 @@ class Simulation:
         ]
         checks += list(s.fields.items())
         for name, arr in checks:
-            bad = ~np.isfinite(arr)
+            bad = ~np.isfinite(arr if rows is None else arr[rows])
             if bad.ndim > 1:
                 bad = bad.any(axis=1)
             if bad.any():
                 a = int(np.argmax(bad))
+                a = a if rows is None else int(rows[a])
                 raise NonFiniteError(
                     f"non-finite {name} at step {self.step_count} (t = {self.time:.6g}): "
                     f"particle index {a}, id {int(s.ids[a])}, value {arr[a]}"
@@ -671,6 +687,13 @@ class Simulation:
             clock.in_block = bool(saved["in_block"])
             if saved["active"] is not None:
                 self.derivs.active = np.ascontiguousarray(saved["active"], dtype=np.int64)
+            if saved.get("tree_order") is not None:
+                # the tree the run was refitting: its topology follows from n alone, so the
+                # order of its particles restores it (and the rows' order, bitwise)
+                tree = build_tree(self.state.x, self.ndim, self.box)
+                tree.perm[:] = saved["tree_order"]
+                tree.refit(self.state.x)
+                self.block_tree = tree
         elif self.clock is not None:
             # a snapshot of a run on global steps holds no per-particle criteria: evaluate
             # them (the run goes on from here on block steps)

@@ -581,7 +581,7 @@ def _write(f: h5py.File, sim, checksums: bool = True) -> None:
             _create(rates, name, np.asarray(arr), checksums)
     clock = getattr(sim, "clock", None)
     if clock is not None:
-        _write_clock(r.create_group("BlockSteps"), clock, derivs, checksums)
+        _write_clock(r.create_group("BlockSteps"), sim, clock, derivs, checksums)
     rp = r.create_group("Parameters", track_order=True)
     for key, value in typed.items():
         if isinstance(value, str):
@@ -605,7 +605,7 @@ _CLOCK_ARRAYS = ("bins", "ti_begin", "ti_end", "dt_crit", "criterion", "dt_step"
 _CLOCK_SCALARS = ("block", "t0", "t_end", "ti", "in_block", "max_bins")
 
 
-def _write_clock(group, clock, derivs, checksums: bool) -> None:
+def _write_clock(group, sim, clock, derivs, checksums: bool) -> None:
     """The block-step clock (``Restart/BlockSteps``): with it a run restarts bitwise at any
     step, in the middle of a block too."""
     for name in _CLOCK_ARRAYS:
@@ -619,6 +619,9 @@ def _write_clock(group, clock, derivs, checksums: bool) -> None:
         group.attrs[name] = _arr(value, np.int64 if exact else np.float64)
     if derivs is not None:
         _create(group, "active", np.asarray(derivs.active, dtype=np.int64), checksums)
+    tree = getattr(sim, "block_tree", None)
+    if tree is not None:
+        _create(group, "tree_order", np.asarray(tree.perm), checksums)
 
 
 def _read_clock(group) -> dict:
@@ -628,6 +631,7 @@ def _read_clock(group) -> dict:
     for name in _CLOCK_SCALARS:
         out[name] = _scalar(group.attrs[name])
     out["active"] = _read(group["active"]) if "active" in group else None
+    out["tree_order"] = _read(group["tree_order"]) if "tree_order" in group else None
     return out
 
 
