@@ -434,6 +434,11 @@ class Simulation:
         t_next = clock.time_at(ti_next, clock.t_end)
         _blocks.drift_all(state.x, clock.v_half, t_next - self.time)
         self.box.wrap(state.x)
+        # the hydro module's div v, where it runs (dust-only runs have no density to predict)
+        if "velocity_divergence" in state.fields:
+            _blocks.predict_density(
+                state.rho, state.h, state["velocity_divergence"], t_next - self.time, self.ndim
+            )
         clock.ti = ti_next
         unit = clock.unit
         kicked = state.active_mask()

@@ -203,3 +203,16 @@ def rekick(half, rate, idx, old_end, ti_end, unit, kicked):
         delta = 0.5 * unit * (ti_end[a] - old_end[i])
         for k in range(half.shape[1]):
             half[a, k] += delta * rate[a, k]
+
+
+@njit(parallel=True, cache=True)
+def predict_density(rho, h, divv, dt, ndim):
+    """rho *= exp(-div v dt), h *= exp(div v dt / ndim): density and smoothing length drifted
+    with the velocity divergence of their last evaluation (continuity equation; Springel
+    2005, MNRAS 364, 1105, sec. 5), keeping rho = m (h_fact / h)^ndim. Inactive particles
+    so enter the active particles' sums with the density they have now, not the one of
+    their step's start; the active ones start their density iteration from it."""
+    for a in prange(rho.shape[0]):
+        shrink = divv[a] * dt
+        rho[a] *= np.exp(-shrink)
+        h[a] *= np.exp(shrink / ndim)
