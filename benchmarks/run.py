@@ -145,6 +145,11 @@ def main(argv=None) -> int:
 
         quick_dust = ["--nx", "24"] if args.quick else []
         result["dust"] = bench_dust.main(["--threads", str(threads[0]), *quick_dust])
+        import bench_timesteps
+
+        result["timesteps"] = bench_timesteps.main(
+            ["--nx", "16", "--repeat", "1", "--tmax", "0.02"] if args.quick else []
+        )
         import bench_checksums
 
         result["checksums"] = bench_checksums.main(["--n", "100000"] if args.quick else [])
