@@ -8,7 +8,12 @@ import pytest
 
 from ashfall.neighbours import build_tree, find_neighbours, neighbour_search_cost
 from ashfall.neighbours.pairs import AUTO, DENSE, SPARSE
-from ashfall.neighbours.search import NeighbourWorkspace, _neighbour_rows, _prepare
+from ashfall.neighbours.search import (
+    NeighbourList,
+    NeighbourWorkspace,
+    _neighbour_rows,
+    _prepare,
+)
 from ashfall.neighbours.tree import split_count, subtree_size
 from ashfall.state.box import Box
 
@@ -448,3 +453,159 @@ def test_cost_per_particle_grows_slowly():
     small = _cost_per_particle(*_uniform(4000, rng), True)
     large = _cost_per_particle(*_uniform(32000, rng), True)
     assert large < 1.5 * small
+
+
+def _assert_active_rows(active_list, full, active):
+    """Rows of the active particles identical to the full search's (entries, order, phase
+    split), the others empty."""
+    for a in range(full.n):
+        start, end = active_list.indptr[a], active_list.indptr[a + 1]
+        if active[a]:
+            np.testing.assert_array_equal(active_list.indices[start:end], full.row(a))
+            assert active_list.same_end[a] - start == full.same_end[a] - full.indptr[a]
+        else:
+            assert start == end, f"inactive row {a} not empty"
+            assert active_list.same_end[a] == start
+
+
+ACTIVE_FRACTIONS = (0.01, 0.1, 0.5, 1.0)
+
+
+@pytest.mark.parametrize("fraction", ACTIVE_FRACTIONS)
+@pytest.mark.parametrize("periodicity", ["open", "periodic"])
+@pytest.mark.parametrize("ndim", [1, 2, 3])
+def test_active_rows_equal_full_search(ndim, periodicity, fraction):
+    # Random active masks: the rows of the active particles are those of the full search,
+    # gather and symmetric (radii varied by 0.7-1.4, so that inactive particles reach active
+    # ones by their own radius alone), plain and split by phase with one phase keeping its
+    # own phase only; the rows of the others are empty.
+    rng = np.random.default_rng([ndim, len(periodicity), int(100 * fraction)])
+    box = make_box(ndim, periodicity)
+    x = positions("clustered", 1500, box, rng)
+    radius = adaptive_radius(x, box, {1: 20, 2: 30, 3: 58}[ndim], rng)
+    tree = build_tree(x, ndim, box, leaf_size=5)
+    active = rng.random(x.shape[0]) < fraction
+    active[rng.integers(x.shape[0])] = True
+    phase = rng.integers(0, 2, x.shape[0]).astype(np.int8)
+    for symmetric in (False, True):
+        for options in ({}, {"phase": phase, "own_phase_only": (1,)}):
+            full = find_neighbours(tree, x, radius, box, symmetric=symmetric, **options)
+            part = find_neighbours(
+                tree, x, radius, box, symmetric=symmetric, active=active, **options
+            )
+            _assert_active_rows(part, full, active)
+
+
+def test_active_rows_with_every_strategy_and_block_size():
+    # The dense and sparse pair passes, and a scratch of one chunk per block, give the
+    # active rows of the full search too (clustered set, varied radii, 10% active).
+    rng = np.random.default_rng(21)
+    box = make_box(3, "periodic")
+    x = positions("clustered", 2000, box, rng)
+    radius = adaptive_radius(x, box, 40, rng)
+    tree = build_tree(x, 3, box, leaf_size=6)
+    active = rng.random(x.shape[0]) < 0.1
+    full = find_neighbours(tree, x, radius, box)
+    xt, rs2 = _prepare(tree, x, radius, box)
+    for strategy in (AUTO, DENSE, SPARSE):
+        for scratch in (1 << 22, 1):
+            indptr, indices, _ = _neighbour_rows(
+                tree, xt, rs2, True, scratch, strategy, active_t=active[tree.perm].view(np.uint8)
+            )
+            _assert_active_rows(NeighbourList(indptr, indices), full, active)
+
+
+def test_active_search_after_refit():
+    # Positions moved and the tree refitted (not rebuilt): the active search equals the full
+    # search on the refitted tree, which matches brute force.
+    rng = np.random.default_rng(22)
+    box = make_box(3, "periodic")
+    x = positions("clustered", 1500, box, rng)
+    radius = adaptive_radius(x, box, 40, rng)
+    tree = build_tree(x, 3, box)
+    find_neighbours(tree, x, radius, box)
+    moved = x + rng.normal(scale=0.01, size=x.shape)
+    box.wrap(moved)
+    active = rng.random(x.shape[0]) < 0.1
+    with pytest.raises(ValueError, match="not where the tree has them"):
+        find_neighbours(tree, moved, radius, box, active=active)
+    tree.refit(moved)
+    radius = radius * rng.uniform(0.9, 1.1, x.shape[0])
+    part = find_neighbours(tree, moved, radius, box, active=active)
+    full = find_neighbours(tree, moved, radius, box)
+    _assert_active_rows(part, full, active)
+    reference = brute_force(moved, radius, box.period_array(), True)
+    for a in np.flatnonzero(active):
+        np.testing.assert_array_equal(np.sort(part.row(a)), reference[a])
+
+
+def test_active_search_edge_cases():
+    rng = np.random.default_rng(23)
+    box = make_box(3, "open")
+    x = positions("uniform", 300, box, rng)
+    radius = rng.uniform(0.05, 0.15, x.shape[0])
+    tree = build_tree(x, 3, box)
+    none = find_neighbours(tree, x, radius, box, active=np.zeros(300, dtype=bool))
+    assert none.nnz == 0 and (none.indptr == 0).all()
+    everything = find_neighbours(tree, x, radius, box, active=np.ones(300, dtype=bool))
+    full = find_neighbours(tree, x, radius, box)
+    np.testing.assert_array_equal(everything.indptr, full.indptr)
+    np.testing.assert_array_equal(everything.indices, full.indices)
+    for bad in (np.ones(299, dtype=bool), np.ones(300, dtype=np.int8)):
+        with pytest.raises(ValueError, match="active must be a boolean array of shape"):
+            find_neighbours(tree, x, radius, box, active=bad)
+
+
+# The search at 1% active costs at most this fraction of the full search's (node visits and
+# pair tests, each), when the active particles are one region of the box, as block time steps
+# make them (the smallest steps are those of the densest or hottest gas).
+ACTIVE_COST_BAR = 0.05
+
+
+def _active_cost_ratios(x, box, radius, active):
+    tree = build_tree(x, 3, box)
+    full = neighbour_search_cost(tree, x, radius, box)
+    part = neighbour_search_cost(tree, x, radius, box, active=active)
+    return {key: part[key] / full[key] for key in ("node_visits", "pair_tests")}
+
+
+def test_active_search_cost_one_percent_region():
+    n = 20000
+    rng = np.random.default_rng(24)
+    x, box, radius = _uniform(n, rng)
+    radius = radius * rng.uniform(0.8, 1.25, n)
+    # the 1% of particles nearest to a point: a ball
+    d2 = ((x - 0.5) ** 2).sum(axis=1)
+    active = d2 <= np.partition(d2, n // 100)[n // 100]
+    ratios = _active_cost_ratios(x, box, radius, active)
+    print(f"1% active (a ball) / full search: {ratios}; bar {ACTIVE_COST_BAR}")
+    assert max(ratios.values()) < ACTIVE_COST_BAR
+
+
+def _random_one_percent():
+    n = 20000
+    rng = np.random.default_rng(25)
+    x, box, radius = _uniform(n, rng)
+    radius = radius * rng.uniform(0.8, 1.25, n)
+    return x, box, radius, rng.random(n) < 0.01
+
+
+def test_active_search_pair_tests_one_percent_random():
+    # Active particles scattered at random, the worst case: each is most often alone in
+    # its leaf, and only its own pairs are tested.
+    ratios = _active_cost_ratios(*_random_one_percent())
+    print(f"1% active (random) / full search: {ratios}; bar {ACTIVE_COST_BAR} (pair tests)")
+    assert ratios["pair_tests"] < ACTIVE_COST_BAR
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="measured 0.073 of the full search's node visits: an active particle alone in its "
+    "leaf walks the tree for itself (~140 node tests, the cost of a per-particle walk), where "
+    "the full search shares one walk of ~230 node tests among a leaf's 12 particles (19 per "
+    "particle); with 1% scattered at random 11% of the leaves hold one",
+)
+def test_active_search_node_visits_one_percent_random():
+    ratios = _active_cost_ratios(*_random_one_percent())
+    print(f"1% active (random) / full search: {ratios}; bar {ACTIVE_COST_BAR} (node visits)")
+    assert ratios["node_visits"] < ACTIVE_COST_BAR

@@ -225,9 +225,11 @@ def _leaf_rows_dense(
     out,
     out_start,
     row_len,
+    active_t,
 ):
     """Rows of a leaf's particles, each tested against all candidate particles (copied into
-    contiguous buffers so that the pair loop vectorises). See :func:`leaf_rows`."""
+    contiguous buffers so that the pair loop vectorises); the inactive particles get empty
+    rows where ``active_t`` is given. See :func:`leaf_rows`."""
     m, self_slot, mode = _gather_candidates(
         leaf,
         cand,
@@ -252,7 +254,13 @@ def _leaf_rows_dense(
     pz = period[2]
     pos = out_start
     leaf_start = node_start[leaf]
+    masked = active_t.shape[0] > 0
+    nrows = 0
     for pa in range(leaf_start, leaf_start + node_count[leaf]):
+        if masked and not active_t[pa]:
+            row_len[pa] = 0
+            continue
+        nrows += 1
         xa = xt[0, pa]
         ya = xt[1, pa]
         za = xt[2, pa]
@@ -286,7 +294,7 @@ def _leaf_rows_dense(
             nrow += hit[j]
         row_len[pa] = nrow
         pos += nrow
-    return m * node_count[leaf]
+    return m * nrows
 
 
 @njit(inline="always", cache=True)
@@ -427,6 +435,7 @@ def leaf_rows(
     out,
     out_start,
     row_len,
+    active_t,
 ):
     """Neighbour rows of the particles of one leaf, written one after another into ``out``.
 
@@ -461,6 +470,9 @@ def leaf_rows(
         ``node_count[leaf] * m`` entries must fit.
     row_len : ndarray of int64, shape (n,)
         Out: row length at each tree position of the leaf.
+    active_t : ndarray of uint8, shape (n,) or (0,)
+        1 for the particles whose rows are wanted, in tree order; the others get empty rows
+        and cost nothing. Empty: all particles.
 
     Returns
     -------
@@ -473,11 +485,22 @@ def leaf_rows(
     count = node_count[leaf]
     ncand = cand_indptr[k + 1] - cand_indptr[k]
     weight = 1.0 if symmetric else 0.0
+    masked = active_t.shape[0] > 0
+    nactive = count
+    first = start
+    if masked:
+        nactive = 0
+        first = -1
+        for pa in range(start, start + count):
+            if active_t[pa]:
+                nactive += 1
+                if first < 0:
+                    first = pa
     sparse = strategy == SPARSE
-    if strategy == AUTO and ncand > sparse_trial:
+    if strategy == AUTO and ncand > sparse_trial and nactive > 0:
         # Cost one particle's sparse row (written where the rows go, then overwritten)
         _, trial_tests, trial_visits = _particle_row_sparse(
-            start,
+            first,
             scat_indices,
             scat_indptr[k],
             scat_indptr[k + 1],
@@ -496,14 +519,17 @@ def leaf_rows(
             out,
             out_start,
         )
-        dense_cost = m * (count + _COPY_COST)
-        sparse_cost = count * (_VISIT_COST * trial_visits + _SCALAR_PAIR_COST * trial_tests)
+        dense_cost = m * (nactive + _COPY_COST)
+        sparse_cost = nactive * (_VISIT_COST * trial_visits + _SCALAR_PAIR_COST * trial_tests)
         sparse = sparse_cost < dense_cost
     if sparse:
         pos = out_start
         ntests = 0
         nvisits = 0
         for pa in range(start, start + count):
+            if masked and not active_t[pa]:
+                row_len[pa] = 0
+                continue
             nrow, tests, visits = _particle_row_sparse(
                 pa,
                 scat_indices,
@@ -553,6 +579,7 @@ def leaf_rows(
         out,
         out_start,
         row_len,
+        active_t,
     )
     nwritten = 0
     for pa in range(start, start + count):
@@ -589,11 +616,15 @@ def block_rows(
     scratch,
     row_len,
     cost,
+    active_t,
 ):
     """Rows of the leaves of chunks first_chunk..last_chunk-1 (chunks of ``_CHUNK`` leaves,
     in parallel) into ``scratch``, the leaves of chunk c one after another from
     ``chunk_start[c - first_chunk]``; fills ``row_len`` and columns 1 and 2 of ``cost``
-    (nodes visited by per-particle walks, pair tests). See :func:`leaf_rows`."""
+    (nodes visited by per-particle walks, pair tests). ``leaves`` may be any ascending
+    subset of the tree's leaves (those holding active particles), the candidate lists and
+    ``cost`` indexed like it; ``active_t`` (tree order, or empty for all) selects the rows
+    written. See :func:`leaf_rows`."""
     nleaves = leaves.shape[0]
     for chunk in prange(first_chunk, last_chunk):
         k0 = chunk * _CHUNK
@@ -641,6 +672,7 @@ def block_rows(
                 scratch,
                 pos,
                 row_len,
+                active_t,
             )
             pos += nwritten
             cost[k, 1] = nvisits

@@ -39,30 +39,31 @@ def block_keep_own_phase(
     (indexed by phase), in ``scratch``, before the rows are compacted: each chunk's rows
     close up in place (an entry moves only towards the chunk's start) and ``row_len`` is
     set to what is kept. No branch on the phase (see :func:`rows_to_particle_order_by_phase`):
-    every entry is written at a cursor that advances for the own phase only."""
+    every entry is written at a cursor that advances for the own phase only. ``leaves`` may
+    be an ascending subset of the tree's leaves (those of an active search)."""
     nleaves = leaves.shape[0]
     for chunk in prange(first_chunk, last_chunk):
-        first_leaf = leaves[chunk * _CHUNK]
-        last_leaf = leaves[min(nleaves, (chunk + 1) * _CHUNK) - 1]
         read = chunk_start[chunk - first_chunk]
         write = read
-        for p in range(node_start[first_leaf], node_start[last_leaf] + node_count[last_leaf]):
-            phase_a = phase[perm[p]]
-            length = row_len[p]
-            if own_only[phase_a]:
-                kept = 0
-                for j in range(read, read + length):
-                    b = scratch[j]
-                    scratch[write + kept] = b
-                    kept += np.int64(phase[b] == phase_a)
-                row_len[p] = kept
-                write += kept
-            else:
-                if write != read:
-                    for j in range(length):
-                        scratch[write + j] = scratch[read + j]
-                write += length
-            read += length
+        for k in range(chunk * _CHUNK, min(nleaves, (chunk + 1) * _CHUNK)):
+            leaf = leaves[k]
+            for p in range(node_start[leaf], node_start[leaf] + node_count[leaf]):
+                phase_a = phase[perm[p]]
+                length = row_len[p]
+                if own_only[phase_a]:
+                    kept = 0
+                    for j in range(read, read + length):
+                        b = scratch[j]
+                        scratch[write + kept] = b
+                        kept += np.int64(phase[b] == phase_a)
+                    row_len[p] = kept
+                    write += kept
+                else:
+                    if write != read:
+                        for j in range(length):
+                            scratch[write + j] = scratch[read + j]
+                    write += length
+                read += length
 
 
 @njit(parallel=True, cache=True)

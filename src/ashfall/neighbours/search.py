@@ -23,9 +23,12 @@ from ashfall.neighbours.rows import (
 from ashfall.neighbours.tree import Tree, tree_order_radii
 from ashfall.neighbours.walk import (
     _CHUNK,
+    active_leaf_boxes,
     candidate_particles,
     merge_candidates,
     scatter_candidates,
+    split_active_candidates,
+    walk_active,
     walk_all,
 )
 
@@ -152,6 +155,7 @@ def find_neighbours(
     workspace: NeighbourWorkspace | None = None,
     phase: np.ndarray | None = None,
     own_phase_only: tuple = (),
+    active: np.ndarray | None = None,
 ) -> NeighbourList:
     """All pairs closer than the search radius, minimum image along periodic axes.
 
@@ -183,20 +187,31 @@ def find_neighbours(
         :class:`NeighbourList`).
     own_phase_only : tuple of int, optional
         With ``phase``: phases (0 to 7) whose rows keep their own phase only.
+    active : ndarray of bool, shape (n,), optional
+        The particles whose rows are wanted (those whose block time step ends now). Their
+        rows are exactly those of the search without ``active`` (same entries, same order,
+        same phase split; in symmetric mode they include every particle, active or not,
+        whose own radius reaches them); the rows of the others are empty. The work is that
+        of the leaves holding an active particle (one walk each, with the box and radius of
+        its active particles, that finds the scatter candidates too, and the pair tests of
+        the active particles alone) plus O(n) passes over flat arrays; the radii of all
+        particles are still needed, for scatter. None: all particles.
 
     Returns
     -------
     NeighbourList
-        CSR list with ``n`` rows.
+        CSR list with ``n`` rows (empty rows for the inactive particles with ``active``).
 
     Raises
     ------
     ValueError
         If a radius is negative or not finite, or not below half the period of a periodic
         axis (the minimum image would miss images), if the shapes or the box do not match
-        the tree, or if ``x`` differs from the positions the tree was built or refitted
-        with. All checks come before any search work.
+        the tree, if ``active`` is not a boolean array of shape (n,), or if ``x`` differs
+        from the positions the tree was built or refitted with. All checks come before any
+        search work.
     """
+    active = _check_active(active, tree.n)
     xt, rs2 = _prepare(tree, x, search_radius, box)
     if phase is not None:
         phase = np.ascontiguousarray(phase, dtype=np.int8)
@@ -221,6 +236,7 @@ def find_neighbours(
         phase=phase,
         same_end=same_end,
         own_only=own_only,
+        active_t=_tree_order_active(tree, active),
     )
     return NeighbourList(
         indptr, indices, same_end, same_end, tuple(sorted(int(p) for p in own_phase_only))
@@ -228,7 +244,12 @@ def find_neighbours(
 
 
 def neighbour_search_cost(
-    tree: Tree, x: np.ndarray, search_radius: np.ndarray, box, symmetric: bool = True
+    tree: Tree,
+    x: np.ndarray,
+    search_radius: np.ndarray,
+    box,
+    symmetric: bool = True,
+    active: np.ndarray | None = None,
 ) -> dict:
     """Machine-independent cost of :func:`find_neighbours`, per particle.
 
@@ -237,7 +258,7 @@ def neighbour_search_cost(
 
     Parameters
     ----------
-    tree, x, search_radius, box, symmetric
+    tree, x, search_radius, box, symmetric, active
         As for :func:`find_neighbours`.
 
     Returns
@@ -247,20 +268,47 @@ def neighbour_search_cost(
         by its particles, and by per-particle walks where those are used);
         ``candidate_leaves``, candidate leaves of the particle's leaf divided by the leaf's
         particles; ``pair_tests``, pair distances computed; ``neighbours``, the mean row
-        length. Also ``n`` and ``nleaves``.
+        length. All are divided by ``n``, the number of particles, with ``active`` too (so
+        that costs with and without it compare directly). Also ``n`` and ``nleaves``, and
+        ``walked_leaves``, the leaves walked (all, or those holding an active particle).
     """
+    active = _check_active(active, tree.n)
     xt, rs2 = _prepare(tree, x, search_radius, box)
-    indptr, _, cost = _neighbour_rows(tree, xt, rs2, bool(symmetric))
+    indptr, _, cost = _neighbour_rows(
+        tree, xt, rs2, bool(symmetric), active_t=_tree_order_active(tree, active)
+    )
     n = max(tree.n, 1)
     total = cost.sum(axis=0)
     return {
         "n": tree.n,
         "nleaves": tree.nleaves,
+        "walked_leaves": cost.shape[0],
         "node_visits": (total[0] + total[1]) / n,
         "candidate_leaves": total[3] / n,
         "pair_tests": total[2] / n,
         "neighbours": indptr[-1] / n,
     }
+
+
+def _check_active(active, n: int):
+    """``active`` as a contiguous bool array of shape (n,), or None; a clear error
+    otherwise."""
+    if active is None:
+        return None
+    active = np.asarray(active)
+    if active.dtype != np.bool_ or active.shape != (n,):
+        raise ValueError(
+            f"active must be a boolean array of shape ({n},), got dtype {active.dtype} and "
+            f"shape {active.shape}"
+        )
+    return np.ascontiguousarray(active)
+
+
+def _tree_order_active(tree: Tree, active):
+    """The active mask in tree order as uint8 (what the compiled passes read), or None."""
+    if active is None:
+        return None
+    return active[tree.perm].view(np.uint8)
 
 
 def _prepare(tree: Tree, x: np.ndarray, search_radius: np.ndarray, box):
@@ -311,8 +359,10 @@ def _neighbour_rows(
     phase: np.ndarray | None = None,
     same_end: np.ndarray | None = None,
     own_only: np.ndarray | None = None,
+    active_t: np.ndarray | None = None,
 ):
-    """The CSR neighbour list of all particles; see :func:`find_neighbours`.
+    """The CSR neighbour list of all particles, or of the active ones; see
+    :func:`find_neighbours`.
 
     1. One tree walk per leaf lists its gather candidates: the leaves within the leaf's
        largest radius. In symmetric mode the scatter candidates (leaves whose particles may
@@ -324,6 +374,12 @@ def _neighbour_rows(
     3. Each block is compacted into a tree-ordered list, finally permuted into particle
        order. Every leaf writes only its own rows, so the result is race-free and
        independent of the number of threads.
+
+    With ``active_t`` only the leaves holding an active particle take part: step 1 is one
+    walk per such leaf (:func:`~ashfall.neighbours.walk.walk_active`) from the box and
+    radius of its active particles, gather and scatter candidates in one pass (the
+    transpose of step 1 would need the walks of every leaf), and step 2 computes the rows
+    of the active particles alone; the other rows stay empty.
 
     Parameters
     ----------
@@ -348,56 +404,88 @@ def _neighbour_rows(
         Out, with ``phase``: the end of each row's own-phase part.
     own_only : ndarray of uint8, optional
         With ``phase``, indexed by phase: 1 where the rows keep their own phase only.
+    active_t : ndarray of uint8, shape (n,), optional
+        1 for the particles whose rows are wanted, in tree order; all if None.
 
     Returns
     -------
     indptr : ndarray of int64, shape (n + 1,)
     indices : ndarray of int32, shape (indptr[-1],)
     cost : ndarray of int64, shape (nleaves, 4)
-        Per leaf: nodes visited by its walk, nodes visited by per-particle walks, pair
-        distances computed, candidate leaves.
+        Per leaf walked (all, or those holding an active particle): nodes visited by its
+        walk, nodes visited by per-particle walks, pair distances computed, candidate
+        leaves.
     """
     n = tree.n
-    nleaves = tree.nleaves
     period = tree.period
-    cost = np.zeros((nleaves, 4), dtype=np.int64)
     if symmetric and n > 0 and rs2.min() == rs2.max():
         # With one radius for all, scatter adds nothing to gather: skip the transpose
         symmetric = False
-    cand_indptr, cand_indices = walk_all(
-        tree.leaves,
-        tree.node_lo,
-        tree.node_hi,
-        tree.node_hmax,
-        tree.node_next,
-        period,
-        cost,
-    )
-    if symmetric:
-        scat_indptr, scat_indices = scatter_candidates(
-            tree.leaves,
-            cand_indptr,
-            cand_indices,
+    if active_t is not None:
+        leaves, box_lo, box_hi, radius2, nactive = active_leaf_boxes(
+            tree.leaves, tree.node_start, tree.node_count, xt, rs2, active_t
+        )
+        nleaves = leaves.shape[0]
+        cost = np.zeros((nleaves, 4), dtype=np.int64)
+        cand_indptr, cand_indices, flags = walk_active(
+            leaves,
+            box_lo,
+            box_hi,
+            radius2,
             tree.node_lo,
             tree.node_hi,
+            tree.node_hmax,
             tree.node_reach_lo,
             tree.node_reach_hi,
+            tree.node_next,
             period,
+            symmetric,
+            cost,
         )
-        cand_indptr, cand_indices, only_scatter = merge_candidates(
-            cand_indptr, cand_indices, scat_indptr, scat_indices
-        )
+        only_scatter, scat_indptr, scat_entries = split_active_candidates(cand_indptr, flags)
+        scat_indices = cand_indices[scat_entries]
+        # rows only for the active particles: the scratch bound is theirs
+        rows_bound = nactive
     else:
-        scat_indptr = np.zeros(nleaves + 1, dtype=np.int64)
-        scat_indices = np.zeros(0, dtype=np.int32)
-        only_scatter = np.zeros(cand_indices.shape[0], dtype=np.uint8)
+        leaves = tree.leaves
+        nleaves = tree.nleaves
+        active_t = np.zeros(0, dtype=np.uint8)
+        cost = np.zeros((nleaves, 4), dtype=np.int64)
+        cand_indptr, cand_indices = walk_all(
+            leaves,
+            tree.node_lo,
+            tree.node_hi,
+            tree.node_hmax,
+            tree.node_next,
+            period,
+            cost,
+        )
+        if symmetric:
+            scat_indptr, scat_indices = scatter_candidates(
+                tree.leaves,
+                cand_indptr,
+                cand_indices,
+                tree.node_lo,
+                tree.node_hi,
+                tree.node_reach_lo,
+                tree.node_reach_hi,
+                period,
+            )
+            cand_indptr, cand_indices, only_scatter = merge_candidates(
+                cand_indptr, cand_indices, scat_indptr, scat_indices
+            )
+        else:
+            scat_indptr = np.zeros(nleaves + 1, dtype=np.int64)
+            scat_indices = np.zeros(0, dtype=np.int32)
+            only_scatter = np.zeros(cand_indices.shape[0], dtype=np.uint8)
+        rows_bound = tree.node_count[leaves]
     ncand = np.diff(cand_indptr)
     cost[:, 3] = ncand
     sparse_trial = int(_SPARSE_TRIAL_FACTOR * np.median(ncand)) if nleaves > 0 else 0
     ncand_particles = candidate_particles(cand_indptr, cand_indices, tree.node_count)
-    # Scratch needed by each chunk of leaves: its rows are bounded by leaf particles times
-    # candidate particles
-    leaf_bound = tree.node_count[tree.leaves] * ncand_particles
+    # Scratch needed by each chunk of leaves: its rows are bounded by leaf particles (the
+    # active ones in an active search) times candidate particles
+    leaf_bound = rows_bound * ncand_particles
     nchunks = (nleaves + _CHUNK - 1) // _CHUNK
     chunk_end = np.cumsum(np.add.reduceat(leaf_bound, np.arange(0, nleaves, _CHUNK)))
     row_len = np.zeros(n, dtype=np.int64)
@@ -409,6 +497,9 @@ def _neighbour_rows(
     # compaction: neither copy of the list holds them
     keep_own = phase is not None and own_only is not None and bool(own_only.any())
     first = 0
+    # tree positions whose tree_indptr is set; an active search's blocks cover the
+    # positions between their leaves too (empty rows)
+    p_done = 0
     while first < nchunks:
         # A block of chunks ends before the chunk whose bound would overflow the scratch
         # (but holds at least one chunk).
@@ -424,7 +515,7 @@ def _neighbour_rows(
             first,
             last,
             chunk_start,
-            tree.leaves,
+            leaves,
             cand_indptr,
             cand_indices,
             only_scatter,
@@ -448,13 +539,14 @@ def _neighbour_rows(
             scratch,
             row_len,
             cost,
+            active_t,
         )
         if keep_own:
             block_keep_own_phase(
                 first,
                 last,
                 chunk_start,
-                tree.leaves,
+                leaves,
                 tree.node_start,
                 tree.node_count,
                 tree.perm,
@@ -463,9 +555,10 @@ def _neighbour_rows(
                 scratch,
                 row_len,
             )
-        last_leaf = tree.leaves[min(nleaves, last * _CHUNK) - 1]
-        p0 = tree.node_start[tree.leaves[first * _CHUNK]]
-        p1 = tree.node_start[last_leaf] + tree.node_count[last_leaf]
+        last_leaf = leaves[min(nleaves, last * _CHUNK) - 1]
+        p0 = p_done
+        p1 = n if last == nchunks else tree.node_start[last_leaf] + tree.node_count[last_leaf]
+        p_done = p1
         np.cumsum(row_len[p0:p1], out=tree_indptr[p0 + 1 : p1 + 1])
         tree_indptr[p0 + 1 : p1 + 1] += tree_indptr[p0]
         total = int(tree_indptr[p1])
@@ -479,7 +572,7 @@ def _neighbour_rows(
             first,
             last,
             chunk_start,
-            tree.leaves,
+            leaves,
             tree.node_start,
             tree.node_count,
             tree_indptr,

@@ -358,3 +358,340 @@ def candidate_particles(cand_indptr, cand_indices, node_count):
         for e in range(cand_indptr[k], cand_indptr[k + 1]):
             m[k] += node_count[cand_indices[e]]
     return m
+
+
+# Flags of the candidates of an active search (:func:`walk_active`): a gather candidate
+# (within the active particles' largest radius of their box) and a scatter candidate (some
+# particle of it may reach into that box).
+GATHER, SCATTER = 1, 2
+
+
+@njit(parallel=True, cache=True)
+def active_leaf_boxes(leaves, node_start, node_count, xt, rs2, active_t):
+    """The leaves holding an active particle, with the box and the largest squared search
+    radius of their active particles.
+
+    Parameters
+    ----------
+    leaves, node_start, node_count : Tree arrays
+    xt : ndarray of float64, shape (3, n)
+        Positions in tree order.
+    rs2 : ndarray of float64, shape (n,)
+        Squared search radii in tree order.
+    active_t : ndarray of uint8, shape (n,)
+        1 for the active particles, in tree order.
+
+    Returns
+    -------
+    active_leaves : ndarray of int64, shape (nactive_leaves,)
+        Node index of each leaf holding an active particle, in preorder.
+    box_lo, box_hi : ndarray of float64, shape (nactive_leaves, 3)
+        Bounding box of each such leaf's active particles.
+    radius2 : ndarray of float64, shape (nactive_leaves,)
+        Largest squared search radius of its active particles.
+    nactive : ndarray of int64, shape (nactive_leaves,)
+        Its active particles.
+    """
+    nleaves = leaves.shape[0]
+    count = np.zeros(nleaves, dtype=np.int64)
+    for k in prange(nleaves):
+        s = node_start[leaves[k]]
+        for p in range(s, s + node_count[leaves[k]]):
+            count[k] += active_t[p]
+    slot = np.empty(nleaves, dtype=np.int64)
+    m = 0
+    for k in range(nleaves):
+        slot[k] = m
+        m += count[k] > 0
+    active_leaves = np.empty(m, dtype=np.int64)
+    box_lo = np.empty((m, 3), dtype=np.float64)
+    box_hi = np.empty((m, 3), dtype=np.float64)
+    radius2 = np.zeros(m, dtype=np.float64)
+    nactive = np.empty(m, dtype=np.int64)
+    for k in prange(nleaves):
+        if count[k] == 0:
+            continue
+        j = slot[k]
+        leaf = leaves[k]
+        active_leaves[j] = leaf
+        nactive[j] = count[k]
+        s = node_start[leaf]
+        for axis in range(3):
+            lo = np.inf
+            hi = -np.inf
+            for p in range(s, s + node_count[leaf]):
+                if active_t[p]:
+                    lo = min(lo, xt[axis, p])
+                    hi = max(hi, xt[axis, p])
+            box_lo[j, axis] = lo
+            box_hi[j, axis] = hi
+        for p in range(s, s + node_count[leaf]):
+            if active_t[p]:
+                radius2[j] = max(radius2[j], rs2[p])
+    return active_leaves, box_lo, box_hi, radius2, nactive
+
+
+@njit(cache=True)
+def _walk_active_leaf(
+    leaf,
+    box_lo,
+    box_hi,
+    radius2,
+    node_lo,
+    node_hi,
+    node_hmax,
+    node_reach_lo,
+    node_reach_hi,
+    node_next,
+    period,
+    symmetric,
+    cand,
+    flag,
+    node,
+    ncand,
+):
+    """Walk the tree for the active particles of a leaf (their box ``box_lo``..``box_hi``
+    and largest squared radius ``radius2``) from ``node`` on, appending to ``cand`` the
+    leaves that are gather candidates (closer to the box than the radius; the leaf itself
+    always) or, if ``symmetric``, scatter candidates (other leaves closer to the box than
+    their own largest radius, with a reach box that meets it), their ``GATHER`` and
+    ``SCATTER`` bits in ``flag``, until the walk ends or ``cand`` is full.
+
+    A node is opened if either test passes for it: ``node_hmax`` and the reach boxes bound
+    those of every leaf below, so a scatter candidate is never pruned. It is the walk of
+    :func:`_walk_leaf` and the transpose of :func:`scatter_candidates` in one pass, from the
+    active particles alone: no walk of the inactive leaves is needed to find the scatter
+    candidates of the active ones.
+
+    Returns
+    -------
+    node, ncand, nvisits : int
+        As for :func:`_walk_leaf`.
+    """
+    nnodes = node_next.shape[0]
+    capacity = cand.shape[0]
+    lo0, lo1, lo2 = box_lo[0], box_lo[1], box_lo[2]
+    hi0, hi1, hi2 = box_hi[0], box_hi[1], box_hi[2]
+    p0, p1, p2 = period[0], period[1], period[2]
+    nvisits = 0
+    while node < nnodes and ncand < capacity:
+        nvisits += 1
+        gx = _interval_gap(lo0 - node_hi[node, 0], hi0 - node_lo[node, 0], p0)
+        gy = _interval_gap(lo1 - node_hi[node, 1], hi1 - node_lo[node, 1], p1)
+        gz = _interval_gap(lo2 - node_hi[node, 2], hi2 - node_lo[node, 2], p2)
+        gap2 = gx * gx + gy * gy + gz * gz
+        nxt = node_next[node]
+        is_leaf = nxt == node + 1
+        # the leaf's own subtree is always opened, even for zero radii, so that the pairs
+        # within the leaf are tested
+        bits = GATHER if gap2 < radius2 or (node <= leaf and leaf < nxt) else 0
+        if symmetric and (bits == 0 or is_leaf) and node != leaf:
+            reach2 = node_hmax[node] * node_hmax[node]
+            if (
+                gap2 < reach2
+                and _interval_gap(lo0 - node_reach_hi[node, 0], hi0 - node_reach_lo[node, 0], p0)
+                <= 0.0
+                and _interval_gap(lo1 - node_reach_hi[node, 1], hi1 - node_reach_lo[node, 1], p1)
+                <= 0.0
+                and _interval_gap(lo2 - node_reach_hi[node, 2], hi2 - node_reach_lo[node, 2], p2)
+                <= 0.0
+            ):
+                bits |= SCATTER
+        if bits != 0:
+            if is_leaf:
+                cand[ncand] = node
+                flag[ncand] = bits
+                ncand += 1
+            node = node + 1
+        else:
+            node = nxt
+    return node, ncand, nvisits
+
+
+@njit(cache=True)
+def _active_leaf_candidates(
+    j,
+    active_leaves,
+    box_lo,
+    box_hi,
+    radius2,
+    node_lo,
+    node_hi,
+    node_hmax,
+    node_reach_lo,
+    node_reach_hi,
+    node_next,
+    period,
+    symmetric,
+    cand,
+    flag,
+):
+    """All candidates of active leaf ``j`` (see :func:`_walk_active_leaf`), growing ``cand``
+    and ``flag`` as needed; returns them, their number and the nodes visited."""
+    nnodes = node_next.shape[0]
+    node = 0
+    ncand = 0
+    nvisits = 0
+    while True:
+        node, ncand, more = _walk_active_leaf(
+            active_leaves[j],
+            box_lo[j],
+            box_hi[j],
+            radius2[j],
+            node_lo,
+            node_hi,
+            node_hmax,
+            node_reach_lo,
+            node_reach_hi,
+            node_next,
+            period,
+            symmetric,
+            cand,
+            flag,
+            node,
+            ncand,
+        )
+        nvisits += more
+        if node >= nnodes:
+            return cand, flag, ncand, nvisits
+        bigger = np.empty(2 * cand.shape[0], dtype=np.int32)
+        bigger[:ncand] = cand[:ncand]
+        cand = bigger
+        bigger_flag = np.empty(2 * flag.shape[0], dtype=np.uint8)
+        bigger_flag[:ncand] = flag[:ncand]
+        flag = bigger_flag
+
+
+@njit(parallel=True, cache=True)
+def walk_active(
+    active_leaves,
+    box_lo,
+    box_hi,
+    radius2,
+    node_lo,
+    node_hi,
+    node_hmax,
+    node_reach_lo,
+    node_reach_hi,
+    node_next,
+    period,
+    symmetric,
+    cost,
+):
+    """Candidates of the leaves holding active particles (:func:`active_leaf_boxes`), one
+    walk per such leaf (:func:`_walk_active_leaf`), in parallel over chunks of them.
+
+    For a leaf whose particles are all active the candidates are those of :func:`walk_all`
+    merged with those of :func:`scatter_candidates` (:func:`merge_candidates`); for a leaf
+    with fewer active particles, the box and radius of those alone, a subset of the leaf's,
+    select a subset that still holds every neighbour of the active particles.
+
+    Parameters
+    ----------
+    active_leaves, box_lo, box_hi, radius2 : from :func:`active_leaf_boxes`
+    node_*, period : Tree arrays (radii set)
+    symmetric : bool
+        Also list scatter candidates.
+    cost : ndarray of int64, shape (nactive_leaves, >= 1)
+        Out: column 0, nodes visited by the walk.
+
+    Returns
+    -------
+    indptr : ndarray of int64, shape (nactive_leaves + 1,)
+    indices : ndarray of int32, shape (indptr[-1],)
+        CSR lists of candidate leaves (node indices, ascending) by active leaf.
+    flags : ndarray of uint8, shape (indptr[-1],)
+        ``GATHER`` and ``SCATTER`` bits of each candidate.
+    """
+    nleaves = active_leaves.shape[0]
+    store = np.empty((nleaves, STORED_CANDIDATES), dtype=np.int32)
+    store_flag = np.empty((nleaves, STORED_CANDIDATES), dtype=np.uint8)
+    ncand = np.zeros(nleaves, dtype=np.int64)
+    nchunks = (nleaves + _CHUNK - 1) // _CHUNK
+    for chunk in prange(nchunks):
+        cand = np.empty(_CANDIDATE_BUFFER, dtype=np.int32)
+        flag = np.empty(_CANDIDATE_BUFFER, dtype=np.uint8)
+        for j in range(chunk * _CHUNK, min(nleaves, (chunk + 1) * _CHUNK)):
+            cand, flag, nc, nvisits = _active_leaf_candidates(
+                j,
+                active_leaves,
+                box_lo,
+                box_hi,
+                radius2,
+                node_lo,
+                node_hi,
+                node_hmax,
+                node_reach_lo,
+                node_reach_hi,
+                node_next,
+                period,
+                symmetric,
+                cand,
+                flag,
+            )
+            for e in range(min(nc, STORED_CANDIDATES)):
+                store[j, e] = cand[e]
+                store_flag[j, e] = flag[e]
+            ncand[j] = nc
+            cost[j, 0] = nvisits
+    indptr = np.zeros(nleaves + 1, dtype=np.int64)
+    for j in range(nleaves):
+        indptr[j + 1] = indptr[j] + ncand[j]
+    indices = np.empty(indptr[nleaves], dtype=np.int32)
+    flags = np.empty(indptr[nleaves], dtype=np.uint8)
+    for chunk in prange(nchunks):
+        cand = np.empty(_CANDIDATE_BUFFER, dtype=np.int32)
+        flag = np.empty(_CANDIDATE_BUFFER, dtype=np.uint8)
+        for j in range(chunk * _CHUNK, min(nleaves, (chunk + 1) * _CHUNK)):
+            if ncand[j] <= STORED_CANDIDATES:
+                for e in range(ncand[j]):
+                    indices[indptr[j] + e] = store[j, e]
+                    flags[indptr[j] + e] = store_flag[j, e]
+            else:
+                # Rare; walking again is cheaper than sizing every leaf's store for it
+                cand, flag, nc, _ = _active_leaf_candidates(
+                    j,
+                    active_leaves,
+                    box_lo,
+                    box_hi,
+                    radius2,
+                    node_lo,
+                    node_hi,
+                    node_hmax,
+                    node_reach_lo,
+                    node_reach_hi,
+                    node_next,
+                    period,
+                    symmetric,
+                    cand,
+                    flag,
+                )
+                for e in range(nc):
+                    indices[indptr[j] + e] = cand[e]
+                    flags[indptr[j] + e] = flag[e]
+    return indptr, indices, flags
+
+
+@njit(parallel=True, cache=True)
+def split_active_candidates(indptr, flags):
+    """From the flags of :func:`walk_active`: which candidates are scatter candidates only
+    (uint8, per entry), and the CSR offsets (by active leaf) and entry positions of the
+    scatter candidates alone, the lists the per-particle walks merge with."""
+    nrows = indptr.shape[0] - 1
+    only_scatter = np.empty(flags.shape[0], dtype=np.uint8)
+    counts = np.zeros(nrows, dtype=np.int64)
+    for j in prange(nrows):
+        for e in range(indptr[j], indptr[j + 1]):
+            only_scatter[e] = flags[e] == SCATTER
+            counts[j] += (flags[e] & SCATTER) != 0
+    scat_indptr = np.zeros(nrows + 1, dtype=np.int64)
+    for j in range(nrows):
+        scat_indptr[j + 1] = scat_indptr[j] + counts[j]
+    entries = np.empty(scat_indptr[nrows], dtype=np.int64)
+    for j in prange(nrows):
+        s = scat_indptr[j]
+        for e in range(indptr[j], indptr[j + 1]):
+            if flags[e] & SCATTER:
+                entries[s] = e
+                s += 1
+    return only_scatter, scat_indptr, entries
