@@ -11,6 +11,14 @@ Times are wall-clock minima over repeats, after a warm-up call (compilation or c
 loading is reported separately, measured in fresh processes). Usage::
 
     python benchmarks/bench_neighbours.py [--sizes 1e5 1e6] [--threads 1 2] [--repeats 5]
+
+``--active`` times instead the search of the rows of a fraction of the particles (the active
+particles of block time steps) on the lattice after the tree is refitted to moved positions:
+the refit, the full search and the active search at 1%, 10% and 100%, the active particles
+chosen at random (the worst case: most are alone in their leaf) and as one ball (a region,
+as block steps make them); medians over repeats::
+
+    python benchmarks/bench_neighbours.py --active --sizes 1e6 --threads 1 --repeats 3
 """
 
 from __future__ import annotations
@@ -19,6 +27,7 @@ import argparse
 import json
 import os
 import platform
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -99,6 +108,72 @@ def time_case(name: str, n: int, threads: int, repeats: int, symmetric: bool) ->
     }
 
 
+ACTIVE_FRACTIONS = (0.01, 0.1, 1.0)
+
+
+def _median_time(call, repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        call()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def active_case(n: int, threads: int = 1, repeats: int = 3) -> dict:
+    """Refit and searches of the active particles only (``find_neighbours(active=...)``)
+    on the periodic lattice, positions moved by 1% of the spacing and the tree refitted."""
+    numba.set_num_threads(threads)
+    rng = np.random.default_rng(42)
+    x, box, radius = lattice(n, rng)
+    n = x.shape[0]
+    tree = build_tree(x, 3, box)
+    spacing = 1.0 / round(n ** (1 / 3))
+    moved = x + 0.01 * spacing * rng.uniform(-1.0, 1.0, x.shape)
+    box.wrap(moved)
+    tree.refit(moved)  # warm-up (compilation or cache loading)
+    refit_s = _median_time(lambda: tree.refit(moved), repeats)
+    full = find_neighbours(tree, moved, radius, box)
+    full_s = _median_time(lambda: find_neighbours(tree, moved, radius, box), repeats)
+    centre = np.full(3, 0.5)
+    d2 = ((moved - centre) ** 2).sum(axis=1)
+    rows = []
+    for fraction in ACTIVE_FRACTIONS:
+        k = max(1, int(fraction * n))
+        masks = {"random": rng.permutation(n) < k}
+        if fraction < 1.0:
+            masks["ball"] = d2 <= np.partition(d2, k - 1)[k - 1]
+        for kind, active in masks.items():
+            part = find_neighbours(tree, moved, radius, box, active=active)
+            search_s = _median_time(
+                lambda a=active: find_neighbours(tree, moved, radius, box, active=a), repeats
+            )
+            cost = neighbour_search_cost(tree, moved, radius, box, active=active)
+            rows.append(
+                {
+                    "fraction": fraction,
+                    "mask": kind,
+                    "active": int(active.sum()),
+                    "walked_leaves": cost["walked_leaves"],
+                    "search_s": round(search_s, 5),
+                    "time_over_full": round(search_s / full_s, 4),
+                    "neighbours_of_active": round(part.nnz / active.sum(), 2),
+                }
+            )
+            print(json.dumps(rows[-1]), file=sys.stderr)
+    return {
+        "distribution": "lattice",
+        "n": n,
+        "threads": threads,
+        "repeats": repeats,
+        "refit_s": round(refit_s, 5),
+        "full_search_s": round(full_s, 5),
+        "neighbours_mean": round(full.nnz / n, 2),
+        "active": rows,
+        "load_average": os.getloadavg(),
+    }
+
+
 _FIRST_CALL = """
 import time
 t0 = time.perf_counter()
@@ -140,7 +215,18 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--gather", action="store_true", help="also time symmetric=False")
     parser.add_argument("--no-compile", action="store_true", help="skip the compile timing")
+    parser.add_argument(
+        "--active", action="store_true", help="time the active-particle searches instead"
+    )
     args = parser.parse_args()
+    if args.active:
+        cases = [
+            active_case(int(size), threads, max(3, args.repeats))
+            for size in args.sizes
+            for threads in args.threads
+        ]
+        print(json.dumps({"cases": cases}, indent=1))
+        return
 
     report = {
         "machine": {

@@ -145,6 +145,20 @@ def main(argv=None) -> int:
 
         quick_dust = ["--nx", "24"] if args.quick else []
         result["dust"] = bench_dust.main(["--threads", str(threads[0]), *quick_dust])
+        import bench_neighbours
+
+        result["neighbours_active"] = bench_neighbours.active_case(
+            100_000 if args.quick else 1_000_000, threads[0]
+        )
+        a = result["neighbours_active"]
+        print(
+            f"neighbours, active search ({a['n']} particles, {a['threads']} thr): refit "
+            f"{a['refit_s']:.3f} s, full search {a['full_search_s']:.3f} s, "
+            + ", ".join(
+                f"{100 * r['fraction']:g}% {r['mask']} {r['search_s']:.3f} s" for r in a["active"]
+            ),
+            file=sys.stderr,
+        )
         import bench_checksums
 
         result["checksums"] = bench_checksums.main(["--n", "100000"] if args.quick else [])

@@ -6,6 +6,10 @@ Typical use, once per step (or whenever the list's skin is used up)::
     nbrs = find_neighbours(tree, x, kernel_radius * h * (1.0 + skin), box)
     nbrs.row(a)  # neighbours of particle a
 
+and, with block time steps, at each substep after ``tree.refit(x)``::
+
+    nbrs = find_neighbours(tree, x, radius, box, active=active)  # rows of the active only
+
 Modules: :mod:`~ashfall.neighbours.tree` (the tree and its build), :mod:`~ashfall.neighbours.walk`
 (node-box distances and leaf walks), :mod:`~ashfall.neighbours.pairs` (the pair tests),
 :mod:`~ashfall.neighbours.rows` (assembly of the CSR rows) and :mod:`~ashfall.neighbours.search`

@@ -229,7 +229,7 @@ def _leaf_rows_dense(
 ):
     """Rows of a leaf's particles, each tested against all candidate particles (copied into
     contiguous buffers so that the pair loop vectorises); the inactive particles get empty
-    rows where ``active_t`` is given. See :func:`leaf_rows`."""
+    rows where ``active_t`` is given (None: all). See :func:`leaf_rows`."""
     m, self_slot, mode = _gather_candidates(
         leaf,
         cand,
@@ -254,13 +254,15 @@ def _leaf_rows_dense(
     pz = period[2]
     pos = out_start
     leaf_start = node_start[leaf]
-    masked = active_t.shape[0] > 0
-    nrows = 0
+    nrows = node_count[leaf]
     for pa in range(leaf_start, leaf_start + node_count[leaf]):
-        if masked and not active_t[pa]:
-            row_len[pa] = 0
-            continue
-        nrows += 1
+        # a branch numba removes where active_t is None: the full search runs the same code
+        # as without masks
+        if active_t is not None:
+            if not active_t[pa]:
+                row_len[pa] = 0
+                nrows -= 1
+                continue
         xa = xt[0, pa]
         ya = xt[1, pa]
         za = xt[2, pa]
@@ -470,9 +472,10 @@ def leaf_rows(
         ``node_count[leaf] * m`` entries must fit.
     row_len : ndarray of int64, shape (n,)
         Out: row length at each tree position of the leaf.
-    active_t : ndarray of uint8, shape (n,) or (0,)
+    active_t : ndarray of uint8, shape (n,), or None
         1 for the particles whose rows are wanted, in tree order; the others get empty rows
-        and cost nothing. Empty: all particles.
+        and cost nothing. None: all particles (numba compiles that case without the mask's
+        branches).
 
     Returns
     -------
@@ -485,10 +488,9 @@ def leaf_rows(
     count = node_count[leaf]
     ncand = cand_indptr[k + 1] - cand_indptr[k]
     weight = 1.0 if symmetric else 0.0
-    masked = active_t.shape[0] > 0
     nactive = count
     first = start
-    if masked:
+    if active_t is not None:
         nactive = 0
         first = -1
         for pa in range(start, start + count):
@@ -527,9 +529,10 @@ def leaf_rows(
         ntests = 0
         nvisits = 0
         for pa in range(start, start + count):
-            if masked and not active_t[pa]:
-                row_len[pa] = 0
-                continue
+            if active_t is not None:
+                if not active_t[pa]:
+                    row_len[pa] = 0
+                    continue
             nrow, tests, visits = _particle_row_sparse(
                 pa,
                 scat_indices,
@@ -623,7 +626,7 @@ def block_rows(
     ``chunk_start[c - first_chunk]``; fills ``row_len`` and columns 1 and 2 of ``cost``
     (nodes visited by per-particle walks, pair tests). ``leaves`` may be any ascending
     subset of the tree's leaves (those holding active particles), the candidate lists and
-    ``cost`` indexed like it; ``active_t`` (tree order, or empty for all) selects the rows
+    ``cost`` indexed like it; ``active_t`` (tree order, or None for all) selects the rows
     written. See :func:`leaf_rows`."""
     nleaves = leaves.shape[0]
     for chunk in prange(first_chunk, last_chunk):

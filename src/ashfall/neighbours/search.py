@@ -4,7 +4,10 @@
 in order: the leaf walks (:mod:`ashfall.neighbours.walk`), the pair tests in blocks that fit
 the scratch (:mod:`ashfall.neighbours.pairs`), and the assembly of the CSR rows
 (:mod:`ashfall.neighbours.rows`). :class:`NeighbourWorkspace` holds the buffers successive
-searches reuse; :class:`NeighbourList` is the result.
+searches reuse; :class:`NeighbourList` is the result. With an ``active`` mask (the particles
+whose block time step ends) only the leaves holding an active particle are walked and only
+the active particles' rows are filled, the rows the full search gives them; the others are
+empty.
 """
 
 from __future__ import annotations
@@ -449,7 +452,6 @@ def _neighbour_rows(
     else:
         leaves = tree.leaves
         nleaves = tree.nleaves
-        active_t = np.zeros(0, dtype=np.uint8)
         cost = np.zeros((nleaves, 4), dtype=np.int64)
         cand_indptr, cand_indices = walk_all(
             leaves,

@@ -7,6 +7,13 @@ particles may reach into each leaf, :func:`merge_candidates` joins the two, and
 :func:`candidate_particles` counts the particles each leaf will be tested against. The pair
 tests that turn candidates into neighbours are in :mod:`ashfall.neighbours.pairs`.
 
+A search for the active particles alone (block time steps) walks only the leaves holding one
+(:func:`active_leaf_boxes`), each with the box and largest radius of its active particles:
+:func:`walk_active` finds gather and scatter candidates in one walk, opening a node that is
+within that radius of the box or within its own largest radius of it with a reach box that
+meets it, since the transpose of :func:`scatter_candidates` would need the walks of every
+leaf.
+
 The distances between a point or a node box and a node box (:func:`point_box_gap2`,
 :func:`box_box_gap2`) are what any walk of the tree prunes with. A new walk (a gravity
 opening criterion over the node multipoles, a ray through node boxes) imports them and walks
