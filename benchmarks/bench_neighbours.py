@@ -14,9 +14,9 @@ loading is reported separately, measured in fresh processes). Usage::
 
 ``--active`` times instead the search of the rows of a fraction of the particles (the active
 particles of block time steps) on the lattice after the tree is refitted to moved positions:
-the refit, the full search and the active search at 1%, 10% and 100%, the active particles
-chosen at random (the worst case: most are alone in their leaf) and as one ball (a region,
-as block steps make them); medians over repeats::
+the refit, the full search and the active search at 0% (the floor of its O(n) passes), 1%,
+10% and 100%, the active particles chosen at random (the worst case: most are alone in their
+leaf) and as one ball (a region, as block steps make them); medians over repeats::
 
     python benchmarks/bench_neighbours.py --active --sizes 1e6 --threads 1 --repeats 3
 """
@@ -37,6 +37,7 @@ import numba
 import numpy as np
 
 from ashfall.neighbours import build_tree, find_neighbours, neighbour_search_cost
+from ashfall.neighbours.search import NeighbourWorkspace
 from ashfall.state.box import Box
 
 # h = ETA (m / rho)^(1/3) puts (4 pi / 3) (2 ETA)^3 = 57.9 neighbours within 2h in 3D
@@ -108,21 +109,18 @@ def time_case(name: str, n: int, threads: int, repeats: int, symmetric: bool) ->
     }
 
 
-ACTIVE_FRACTIONS = (0.01, 0.1, 1.0)
-
-
-def _median_time(call, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        call()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+# 0: no active particle, the floor of O(n) passes (radii, masks, the copy to particle order)
+ACTIVE_FRACTIONS = (0.0, 0.01, 0.1, 1.0)
 
 
 def active_case(n: int, threads: int = 1, repeats: int = 3) -> dict:
     """Refit and searches of the active particles only (``find_neighbours(active=...)``)
-    on the periodic lattice, positions moved by 1% of the spacing and the tree refitted."""
+    on the periodic lattice, positions moved by 1% of the spacing and the tree refitted.
+
+    Each repeat times the refit, the full search and every active search in turn, with one
+    workspace as a simulation holds, so that a changing load on the machine falls on all of
+    them alike; wall and CPU (process) times are medians over the repeats.
+    """
     numba.set_num_threads(threads)
     rng = np.random.default_rng(42)
     x, box, radius = lattice(n, rng)
@@ -131,43 +129,63 @@ def active_case(n: int, threads: int = 1, repeats: int = 3) -> dict:
     spacing = 1.0 / round(n ** (1 / 3))
     moved = x + 0.01 * spacing * rng.uniform(-1.0, 1.0, x.shape)
     box.wrap(moved)
-    tree.refit(moved)  # warm-up (compilation or cache loading)
-    refit_s = _median_time(lambda: tree.refit(moved), repeats)
-    full = find_neighbours(tree, moved, radius, box)
-    full_s = _median_time(lambda: find_neighbours(tree, moved, radius, box), repeats)
-    centre = np.full(3, 0.5)
-    d2 = ((moved - centre) ** 2).sum(axis=1)
-    rows = []
+    d2 = ((moved - 0.5) ** 2).sum(axis=1)
+    variants = {"refit": None, "full": None}
     for fraction in ACTIVE_FRACTIONS:
-        k = max(1, int(fraction * n))
-        masks = {"random": rng.permutation(n) < k}
-        if fraction < 1.0:
-            masks["ball"] = d2 <= np.partition(d2, k - 1)[k - 1]
-        for kind, active in masks.items():
-            part = find_neighbours(tree, moved, radius, box, active=active)
-            search_s = _median_time(
-                lambda a=active: find_neighbours(tree, moved, radius, box, active=a), repeats
-            )
-            cost = neighbour_search_cost(tree, moved, radius, box, active=active)
-            rows.append(
-                {
-                    "fraction": fraction,
-                    "mask": kind,
-                    "active": int(active.sum()),
-                    "walked_leaves": cost["walked_leaves"],
-                    "search_s": round(search_s, 5),
-                    "time_over_full": round(search_s / full_s, 4),
-                    "neighbours_of_active": round(part.nnz / active.sum(), 2),
-                }
-            )
-            print(json.dumps(rows[-1]), file=sys.stderr)
+        k = int(fraction * n)
+        variants[f"{fraction:g} random"] = rng.permutation(n) < k
+        if 0.0 < fraction < 1.0:
+            variants[f"{fraction:g} ball"] = d2 <= np.partition(d2, k - 1)[k - 1]
+    workspace = NeighbourWorkspace()
+
+    def run(name):
+        if name == "refit":
+            tree.refit(moved)
+            return None
+        return find_neighbours(tree, moved, radius, box, workspace=workspace, active=variants[name])
+
+    for name in variants:  # warm-up (compilation or cache loading)
+        run(name)
+    wall = {name: [] for name in variants}
+    cpu = {name: [] for name in variants}
+    for _ in range(repeats):
+        for name in variants:
+            t0, c0 = time.perf_counter(), time.process_time()
+            run(name)
+            wall[name].append(time.perf_counter() - t0)
+            cpu[name].append(time.process_time() - c0)
+    median = {name: statistics.median(v) for name, v in wall.items()}
+    median_cpu = {name: statistics.median(v) for name, v in cpu.items()}
+    rows = []
+    for name, active in variants.items():
+        if active is None:
+            continue
+        nbrs = run(name)
+        cost = neighbour_search_cost(tree, moved, radius, box, active=active)
+        rows.append(
+            {
+                "fraction": float(name.split()[0]),
+                "mask": name.split()[1],
+                "active": int(active.sum()),
+                "walked_leaves": cost["walked_leaves"],
+                "search_s": round(median[name], 5),
+                "search_cpu_s": round(median_cpu[name], 5),
+                "time_over_full": round(median[name] / median["full"], 4),
+                "cpu_over_full": round(median_cpu[name] / median_cpu["full"], 4),
+                "neighbours_of_active": round(nbrs.nnz / max(1, active.sum()), 2),
+            }
+        )
+        print(json.dumps(rows[-1]), file=sys.stderr)
+    full = run("full")
     return {
         "distribution": "lattice",
         "n": n,
         "threads": threads,
         "repeats": repeats,
-        "refit_s": round(refit_s, 5),
-        "full_search_s": round(full_s, 5),
+        "refit_s": round(median["refit"], 5),
+        "refit_cpu_s": round(median_cpu["refit"], 5),
+        "full_search_s": round(median["full"], 5),
+        "full_search_cpu_s": round(median_cpu["full"], 5),
         "neighbours_mean": round(full.nnz / n, 2),
         "active": rows,
         "load_average": os.getloadavg(),

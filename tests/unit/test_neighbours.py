@@ -498,21 +498,24 @@ def test_active_rows_equal_full_search(ndim, periodicity, fraction):
 
 def test_active_rows_with_every_strategy_and_block_size():
     # The dense and sparse pair passes, and a scratch of one chunk per block, give the
-    # active rows of the full search too (clustered set, varied radii, 10% active).
+    # active rows of the full search too (clustered set, varied radii, 10% active); and so
+    # do the walks from the active particles with every particle active (find_neighbours
+    # hands that case to the full search).
     rng = np.random.default_rng(21)
     box = make_box(3, "periodic")
     x = positions("clustered", 2000, box, rng)
     radius = adaptive_radius(x, box, 40, rng)
     tree = build_tree(x, 3, box, leaf_size=6)
-    active = rng.random(x.shape[0]) < 0.1
     full = find_neighbours(tree, x, radius, box)
     xt, rs2 = _prepare(tree, x, radius, box)
-    for strategy in (AUTO, DENSE, SPARSE):
-        for scratch in (1 << 22, 1):
-            indptr, indices, _ = _neighbour_rows(
-                tree, xt, rs2, True, scratch, strategy, active_t=active[tree.perm].view(np.uint8)
-            )
-            _assert_active_rows(NeighbourList(indptr, indices), full, active)
+    for active in (rng.random(x.shape[0]) < 0.1, np.ones(x.shape[0], dtype=bool)):
+        active_t = active[tree.perm].view(np.uint8)
+        for strategy in (AUTO, DENSE, SPARSE):
+            for scratch in (1 << 22, 1):
+                indptr, indices, _ = _neighbour_rows(
+                    tree, xt, rs2, True, scratch, strategy, active_t=active_t
+                )
+                _assert_active_rows(NeighbourList(indptr, indices), full, active)
 
 
 def test_active_search_after_refit():
@@ -601,7 +604,7 @@ def test_active_search_pair_tests_one_percent_random():
 @pytest.mark.xfail(
     strict=True,
     reason="measured 0.073 of the full search's node visits: an active particle alone in its "
-    "leaf walks the tree for itself (~140 node tests, the cost of a per-particle walk), where "
+    "leaf walks the tree for itself (~145 node tests, the cost of a per-particle walk), where "
     "the full search shares one walk of ~230 node tests among a leaf's 12 particles (19 per "
     "particle); with 1% scattered at random 11% of the leaves hold one",
 )

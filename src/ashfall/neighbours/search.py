@@ -308,8 +308,11 @@ def _check_active(active, n: int):
 
 
 def _tree_order_active(tree: Tree, active):
-    """The active mask in tree order as uint8 (what the compiled passes read), or None."""
-    if active is None:
+    """The active mask in tree order as uint8 (what the compiled passes read), or None
+    where every particle is active: the full search gives those rows, a little faster than
+    the walks from the active particles (which find scatter candidates without the
+    transpose, opening a few more nodes)."""
+    if active is None or active.all():
         return None
     return active[tree.perm].view(np.uint8)
 
