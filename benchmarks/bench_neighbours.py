@@ -117,9 +117,10 @@ def active_case(n: int, threads: int = 1, repeats: int = 3) -> dict:
     """Refit and searches of the active particles only (``find_neighbours(active=...)``)
     on the periodic lattice, positions moved by 1% of the spacing and the tree refitted.
 
-    Each repeat times the refit, the full search and every active search in turn, with one
-    workspace as a simulation holds, so that a changing load on the machine falls on all of
-    them alike; wall and CPU (process) times are medians over the repeats.
+    Each repeat times the refit, the full search and every active search in turn (in
+    reverse order every other repeat), with one workspace as a simulation holds, so that a
+    changing load on the machine falls on all of them alike; wall and CPU (process) times
+    are medians over the repeats.
     """
     numba.set_num_threads(threads)
     rng = np.random.default_rng(42)
@@ -148,8 +149,11 @@ def active_case(n: int, threads: int = 1, repeats: int = 3) -> dict:
         run(name)
     wall = {name: [] for name in variants}
     cpu = {name: [] for name in variants}
-    for _ in range(repeats):
-        for name in variants:
+    order = list(variants)
+    for repeat in range(repeats):
+        # forwards and backwards in turn: what one run leaves in the caches and the
+        # allocator falls on the others alike
+        for name in order if repeat % 2 == 0 else order[::-1]:
             t0, c0 = time.perf_counter(), time.process_time()
             run(name)
             wall[name].append(time.perf_counter() - t0)

@@ -538,8 +538,16 @@ def test_active_search_after_refit():
     full = find_neighbours(tree, moved, radius, box)
     _assert_active_rows(part, full, active)
     reference = brute_force(moved, radius, box.period_array(), True)
+    gather = brute_force(moved, radius, box.period_array(), False)
+    reached_by_inactive = 0
     for a in np.flatnonzero(active):
         np.testing.assert_array_equal(np.sort(part.row(a)), reference[a])
+        scatter_only = np.setdiff1d(reference[a], gather[a])
+        reached_by_inactive += int((~active[scatter_only]).sum())
+    # the test exercises the scatter part: inactive particles reaching active ones by their
+    # own radius alone
+    print(f"active rows: {reached_by_inactive} neighbours by the inactive neighbour's radius alone")
+    assert reached_by_inactive > 0
 
 
 def test_active_search_edge_cases():
