@@ -44,9 +44,9 @@ def _run(nx: int, tmax: float, mode: str):
 
 
 def bench(nx: int, tmax: float, repeat: int) -> dict:
-    # warm-up: compile both paths on a small case
-    _run(8, 0.01, "global")
-    _run(8, 0.01, "individual")
+    # warm-up: compile both paths (every branch the run takes) on a short run of the case
+    _run(nx, tmax / 20, "global")
+    _run(nx, tmax / 20, "individual")
     walls = {"global": [], "individual": []}
     updates, steps = {}, {}
     for _ in range(repeat):

@@ -183,6 +183,11 @@ class Simulation:
         # rows split by phase where there is more than one (two-fluid dust, sinks): the
         # one-phase sums and the drag each read only their part of a row
         phase = state.phase()
+        # block steps: rows for the active particles only, at a cost in proportion to them
+        wanted = None
+        if partial:
+            wanted = np.zeros(state.n, dtype=np.bool_)
+            wanted[active] = True
         while True:
             nbrs = find_neighbours(
                 tree,
@@ -193,6 +198,7 @@ class Simulation:
                 workspace=self._neighbour_workspace,
                 phase=phase,
                 own_phase_only=self._own_phase_only,
+                active=wanted,
             )
             t2 = _time.perf_counter()
             timings["tree"] += t2 - t0

@@ -163,3 +163,88 @@ def problem_sedov(out):
         fig.savefig(out / f"sedov{nx}.png", dpi=110)
         plt.close(fig)
     return rows
+
+
+#: The cold-gas blast of block time steps (docs/timesteps.md): Saitoh & Makino's test at
+#: production size, one block to tmax.
+COLD_BLAST = {"pressure": 1e-7, "tmax": 0.05, "dtout": 0.05}
+
+
+def problem_sedov_cold(out, nx=64):
+    """Sedov blast into gas at 1e-7 pressure, global and individual steps (with and without
+    the limiter): shock radius, energy and particle updates."""
+    from ashfall.io.log import total_energy
+
+    runs = {}
+    for name, extra in (
+        ("global", {"timestepping": "global"}),
+        ("individual", {"timestepping": "individual"}),
+        ("no limiter", {"timestepping": "individual", "limiter_factor": 0}),
+    ):
+        sim = Simulation(resolve_config("sedov", nx=nx, progress=False, **COLD_BLAST, **extra))
+        e0 = total_energy(sim)
+        sim.run(None)
+        p = sim.config.sections["setup"]
+        exact = sedov.exact(p, sim.time)
+        err = shock_radius_peak(sim.state) / exact["shock_radius"] - 1
+        runs[name] = (sim, err, (total_energy(sim) - e0) / abs(e0))
+    png = f"sedov_cold{nx}.png"
+    fig, ax = plt.subplots(figsize=(4.5, 3.5))
+    for name, (sim, _, _) in runs.items():
+        r = np.sqrt(np.sum(sim.state.x**2, axis=1))
+        ax.plot(r, sim.state.rho, ".", ms=1, alpha=0.3, label=name)
+    ax.plot(exact["r"], exact["density"], "k-", lw=1, label="Sedov–Taylor")
+    ax.set_xlabel("r")
+    ax.set_ylabel("density")
+    ax.set_title(f"Sedov into cold gas, {nx}³, t = {COLD_BLAST['tmax']:g}")
+    ax.legend(markerscale=8)
+    fig.tight_layout()
+    fig.savefig(out / png, dpi=110)
+    plt.close(fig)
+    ratio = runs["global"][0].total_updates / runs["individual"][0].total_updates
+    rows = []
+    for name in ("global", "individual"):
+        err = runs[name][1]
+        rows.append(
+            (
+                f"Sedov into cold gas 3D, {nx}³, {name} steps, shock radius",
+                abs(err),
+                "≤ 0.02",
+                abs(err) <= 0.02,
+                f"error {err:+.4f}",
+                png,
+            )
+        )
+    err = runs["no limiter"][1]
+    rows.append(
+        (
+            f"Sedov into cold gas 3D, {nx}³, individual steps without the limiter, shock radius",
+            abs(err),
+            "> 0.1 (visibly wrong)",
+            abs(err) > 0.1,
+            f"error {err:+.4f}",
+            png,
+        )
+    )
+    energy = runs["individual"][2]
+    rows.append(
+        (
+            f"Sedov into cold gas 3D, {nx}³, individual steps, |ΔE/E| at t = 0.05",
+            abs(energy),
+            "≤ 1e-3",
+            abs(energy) <= 1e-3,
+            f"global steps {runs['global'][2]:+.2e}",
+            png,
+        )
+    )
+    rows.append(
+        (
+            f"Sedov into cold gas 3D, {nx}³, particle updates global / individual",
+            ratio,
+            "≥ 5",
+            ratio >= 5.0,
+            f"{runs['global'][0].total_updates} / {runs['individual'][0].total_updates}",
+            png,
+        )
+    )
+    return rows

@@ -51,6 +51,7 @@ PROBLEMS = {
     "sod3d": lambda out: hydro.problem_sod(3, out),
     "soundwave": hydro.problem_soundwave,
     "sedov": hydro.problem_sedov,
+    "sedov_cold": hydro.problem_sedov_cold,
     "radiation": problem_radiation,
     "dust_superparticles": problem_dust_superparticles,
     "dust": problem_dust,
@@ -228,7 +229,13 @@ def _run_in_parallel(names, out: Path, jobs: int, allow_changes: bool) -> None:
 
 
 #: Rough run times (s) on 2 cores, to start the slowest problems first in parallel runs.
-EXPECTED_SECONDS = {"sod3d": 2000, "sedov": 600, "dust": 300, "radiation": 200}
+EXPECTED_SECONDS = {
+    "sod3d": 2000,
+    "sedov_cold": 900,
+    "sedov": 600,
+    "dust": 300,
+    "radiation": 200,
+}
 
 
 def main(argv=None) -> int:
