@@ -14,14 +14,17 @@ from ashfall.io.log import total_energy
 from ashfall.setups import sedov
 from ashfall.simulation import Simulation
 
-#: Saitoh & Makino's test: a Sedov blast into gas 10^-7 times colder than the default, all
-#: of it one block (no output in between), at 32^3.
-COLD = {"nx": 32, "pressure": 1e-7, "tmax": 0.05, "dtout": 0.05, "progress": False}
+#: Saitoh & Makino's test: a Sedov blast into gas at pressure 1e-7 (100 times colder than the
+#: default), all of it one block (no output in between), at 48^3 (problems.md §H.5; 64^3 in
+#: make validate). The update ratio grows with resolution, as the limiter's band of
+#: intermediate bins around the shock (a few kernel radii) takes less of the box: 2.6 at 24^3,
+#: 3.7 at 32^3, 6.0 at 48^3.
+COLD = {"nx": 48, "pressure": 1e-7, "tmax": 0.05, "dtout": 0.05, "progress": False}
 #: Shock radius within 2% of the similarity solution with the limiter (the bar of the global
 #: run, problems.md §H.4).
 RADIUS_TOL = 0.02
 #: Without the limiter the cold gas does not respond to the shock until its own next step:
-#: the shock radius is wrong by far more than the bar (measured -28% at 32^3).
+#: the shock radius is wrong by far more than the bar (measured -20% at 32^3).
 UNLIMITED_MIN_ERROR = 0.1
 #: Fewer particle updates than global steps by at least this factor.
 MIN_UPDATE_RATIO = 5.0
