@@ -102,10 +102,18 @@ def test_restart_bitwise_with_block_steps(tmp_path):
     resumed = tmp_path / "resumed"
     ashfall.run("sedov", out=resumed, restart=paths[2])
     _assert_same(paths[-1], ashfall.snapshots(resumed)[-1])
-    # stopped after 6 substeps: inside the second block, whose steps are not all done
+    # stopped by max_steps at the first substep that ends inside a block, whose steps are not
+    # all done
+    probe = Simulation(resolve_config("sedov", **params))
+    probe._maybe_output(None, None)
+    while True:
+        probe.substep()
+        probe._maybe_output(None, None)
+        if probe.clock.in_block:
+            break
     stopped = tmp_path / "stopped"
-    sim = ashfall.run("sedov", out=stopped, max_steps=6, **params)
-    assert sim.clock.in_block
+    sim = ashfall.run("sedov", out=stopped, max_steps=probe.step_count, **params)
+    assert sim.clock.in_block and sim.step_count == probe.step_count
     again = tmp_path / "again"
     ashfall.run("sedov", out=again, restart=ashfall.snapshots(stopped)[-1], max_steps=10**9)
     _assert_same(paths[-1], ashfall.snapshots(again)[-1])
