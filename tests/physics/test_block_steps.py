@@ -142,3 +142,34 @@ def test_refusals_before_work():
         resolve_config("sedov", timestepping="adaptive")
     with pytest.raises(ValueError, match="global steps only"):
         Simulation(resolve_config("dustybox", timestepping="individual", progress=False))
+
+
+def test_log_holds_updates_and_bins(tmp_path):
+    """The conserved-quantities log's ``updates`` column counts the active particles of each
+    substep, and its trailing comment the particles per bin."""
+    from ashfall.io.log import ConservationLog
+
+    sim = Simulation(
+        resolve_config(
+            "sedov",
+            nx=12,
+            pressure=1e-7,
+            dtout=0.02,
+            tmax=0.02,
+            timestepping="individual",
+            progress=False,
+        )
+    )
+    path = tmp_path / "conserved.log"
+    sim._maybe_output(None, None)
+    with ConservationLog(path) as log:
+        for _ in range(4):
+            sim.substep()
+            log.write(sim)
+    rows = np.loadtxt(path)
+    header = path.read_text().splitlines()[0].split()[1:]
+    assert header[-1] == "updates"
+    assert rows[:, -1].min() < sim.state.n  # some substeps evaluate only part of the particles
+    last = path.read_text().splitlines()[-1]
+    counts = [int(item.split(":")[1]) for item in last.split("# bins")[1].split()]
+    assert sum(counts) == sim.state.n and len(counts) > 1
