@@ -21,6 +21,7 @@ import numpy as np
 
 from ashfall import registry
 from ashfall.integrate import _block_kernels as _blocks
+from ashfall.integrate.blocks import ARRAYS as CLOCK_ARRAYS
 from ashfall.integrate.blocks import BlockClock, as_rows
 from ashfall.integrate.leapfrog import drift, kick
 from ashfall.integrate.timestep import (
@@ -443,7 +444,13 @@ class Simulation:
         # the hydro module's div v, where it runs (dust-only runs have no density to predict)
         if "velocity_divergence" in state.fields:
             _blocks.predict_density(
-                state.rho, state.h, state["velocity_divergence"], t_next - self.time, self.ndim
+                state.rho,
+                state.h,
+                state.omega,
+                state["velocity_divergence"],
+                clock.omega_rate,
+                t_next - self.time,
+                self.ndim,
             )
         clock.ti = ti_next
         unit = clock.unit
@@ -467,6 +474,9 @@ class Simulation:
         self.timings["integrate"] += _time.perf_counter() - t0
         self.compute_derivatives(active)
         t0 = _time.perf_counter()
+        _blocks.omega_rates(
+            active, state.omega, t_next, clock.omega_eval, clock.t_eval, clock.omega_rate
+        )
         _blocks.close_kick(
             state.v, clock.v_half, self.derivs.a, active, clock.ti_begin, clock.ti_end, unit, kicked
         )
@@ -689,8 +699,9 @@ class Simulation:
         saved = data.get("block_steps")
         if self.clock is not None and saved is not None:
             clock = self.clock
-            for name in ("bins", "ti_begin", "ti_end", "dt_crit", "dt_step", "v_half"):
-                setattr(clock, name, np.ascontiguousarray(saved[name]))
+            for name in CLOCK_ARRAYS:
+                if name in saved:
+                    setattr(clock, name, np.ascontiguousarray(saved[name]))
             clock.criterion = np.ascontiguousarray(saved["criterion"], dtype=np.int8)
             clock.half = {k: np.ascontiguousarray(v) for k, v in saved["half"].items()}
             clock.block, clock.t0, clock.t_end = (float(saved[k]) for k in ("block", "t0", "t_end"))

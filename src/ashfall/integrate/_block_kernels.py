@@ -206,13 +206,32 @@ def rekick(half, rate, idx, old_end, ti_end, unit, kicked):
 
 
 @njit(parallel=True, cache=True)
-def predict_density(rho, h, divv, dt, ndim):
+def predict_density(rho, h, omega, divv, omega_rate, dt, ndim):
     """rho *= exp(-div v dt), h *= exp(div v dt / ndim): density and smoothing length drifted
     with the velocity divergence of their last evaluation (continuity equation; Springel
     2005, MNRAS 364, 1105, sec. 5), keeping rho = m (h_fact / h)^ndim. Inactive particles
     so enter the active particles' sums with the density they have now, not the one of
-    their step's start; the active ones start their density iteration from it."""
+    their step's start; the active ones start their density iteration from it. Omega, which
+    a uniform compression leaves alone, moves on at the rate of its last two evaluations
+    (``omega_rate``): left at its value of the step's start, it costs the energy a first-order
+    error (docs/timesteps.md)."""
     for a in prange(rho.shape[0]):
         shrink = divv[a] * dt
         rho[a] *= np.exp(-shrink)
         h[a] *= np.exp(shrink / ndim)
+        omega[a] += omega_rate[a] * dt
+
+
+@njit(parallel=True, cache=True)
+def omega_rates(idx, omega, t, omega_eval, t_eval, omega_rate):
+    """The rate of Omega between the last two evaluations of each particle in ``idx`` (0
+    at its first), then the evaluation's Omega and time recorded for the next."""
+    for i in prange(idx.shape[0]):
+        a = idx[i]
+        span = t - t_eval[a]
+        if t_eval[a] >= 0.0 and span > 0.0:
+            omega_rate[a] = (omega[a] - omega_eval[a]) / span
+        else:
+            omega_rate[a] = 0.0
+        omega_eval[a] = omega[a]
+        t_eval[a] = t

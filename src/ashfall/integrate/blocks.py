@@ -50,6 +50,10 @@ class BlockClock:
     half : dict
         Half-step values of the evolved scalars, keyed by field name (``u`` for the
         internal energy).
+    omega_eval, t_eval, omega_rate : ndarray, shape (n,)
+        Omega and time of each particle's last evaluation (t_eval -1 before the first), and
+        the rate of Omega between its last two, with which inactive particles' Omega is
+        predicted.
     """
 
     def __init__(self, n: int, max_bins: int, shift: int | None):
@@ -63,6 +67,9 @@ class BlockClock:
         self.dt_step = np.zeros(n)
         self.v_half = np.zeros((n, 3))
         self.half: dict[str, np.ndarray] = {}
+        self.omega_eval = np.ones(n)
+        self.t_eval = np.full(n, -1.0)
+        self.omega_rate = np.zeros(n)
         #: length, start and end time of the current block
         self.block = 0.0
         self.t0 = 0.0
@@ -92,9 +99,24 @@ class BlockClock:
 
     def permute(self, order: np.ndarray) -> None:
         """Reorder the rows as :meth:`ParticleState.permute` does."""
-        for name in ("bins", "ti_begin", "ti_end", "dt_crit", "criterion", "dt_step", "v_half"):
+        for name in ARRAYS:
             setattr(self, name, np.ascontiguousarray(getattr(self, name)[order]))
         self.half = {k: np.ascontiguousarray(v[order]) for k, v in self.half.items()}
+
+
+#: The per-particle arrays of a clock (what a restart restores and a reorder permutes).
+ARRAYS = (
+    "bins",
+    "ti_begin",
+    "ti_end",
+    "dt_crit",
+    "criterion",
+    "dt_step",
+    "v_half",
+    "omega_eval",
+    "t_eval",
+    "omega_rate",
+)
 
 
 def as_rows(array: np.ndarray) -> np.ndarray:

@@ -601,7 +601,18 @@ def _write(f: h5py.File, sim, checksums: bool = True) -> None:
 
 
 #: The per-particle arrays of the block-step clock a restart needs (BlockClock attributes).
-_CLOCK_ARRAYS = ("bins", "ti_begin", "ti_end", "dt_crit", "criterion", "dt_step", "v_half")
+_CLOCK_ARRAYS = (
+    "bins",
+    "ti_begin",
+    "ti_end",
+    "dt_crit",
+    "criterion",
+    "dt_step",
+    "v_half",
+    "omega_eval",
+    "t_eval",
+    "omega_rate",
+)
 _CLOCK_SCALARS = ("block", "t0", "t_end", "ti", "in_block", "max_bins")
 
 
@@ -626,7 +637,7 @@ def _write_clock(group, sim, clock, derivs, checksums: bool) -> None:
 
 def _read_clock(group) -> dict:
     """What :func:`_write_clock` wrote, as a dict (arrays, ``half`` and the scalars)."""
-    out = {name: _read(group[name]) for name in _CLOCK_ARRAYS}
+    out = {name: _read(group[name]) for name in _CLOCK_ARRAYS if name in group}
     out["half"] = {k: _read(v) for k, v in group["Half"].items()}
     for name in _CLOCK_SCALARS:
         out[name] = _scalar(group.attrs[name])
