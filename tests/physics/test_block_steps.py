@@ -195,3 +195,34 @@ def test_log_holds_updates_and_bins(tmp_path):
     last = path.read_text().splitlines()[-1]
     counts = [int(item.split(":")[1]) for item in last.split("# bins")[1].split()]
     assert sum(counts) == sim.state.n and len(counts) > 1
+
+
+def test_block_steps_independent_of_threads():
+    """Every loop of a substep is in gather form or serial: the run is bitwise the same on
+    one thread and on two."""
+    import numba
+
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("needs two numba threads")
+    before = numba.get_num_threads()
+    results = []
+    try:
+        for threads in (1, 2):
+            numba.set_num_threads(threads)
+            sim = Simulation(
+                resolve_config(
+                    "sedov",
+                    nx=12,
+                    pressure=1e-7,
+                    dtout=0.01,
+                    tmax=0.01,
+                    timestepping="individual",
+                    progress=False,
+                )
+            )
+            sim.run()
+            results.append((sim.state.x.copy(), sim.state.v.copy(), sim.state.u.copy()))
+    finally:
+        numba.set_num_threads(before)
+    for a, b in zip(results[0], results[1], strict=True):
+        np.testing.assert_array_equal(a, b)
