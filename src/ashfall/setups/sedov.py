@@ -31,11 +31,24 @@ class SedovParams(CommonParams):
     rho: float = param(1.0, "ambient density", lo=0.0, lo_open=True)
     pressure: float = param(1e-5, "ambient pressure", lo=0.0, lo_open=True)
     gamma: float = param(5.0 / 3.0, "adiabatic index", lo=1.0, hi=10.0, lo_open=True)
+    blast_hfact: float = param(
+        2.0,
+        "smoothing length of the energy deposit in units of hfact/nx (Phantom's setup_sedov: 2)",
+        lo=0.5,
+        hi=10.0,
+    )
 
 
 def build(p: SedovParams, units) -> InitialConditions:
-    """Lattice in [-0.5, 0.5]^ndim; the energy goes into the particles within one kernel radius
-    of the centre with kernel weights (as Phantom's setup_sedov)."""
+    """Lattice in [-0.5, 0.5]^ndim; the energy goes into the particles near the centre with the
+    weights of a kernel of smoothing length h_blast = blast_hfact hfact/nx, twice the particles'
+    h by default (as Phantom's setup_sedov), so that the blast spans two particle kernel radii.
+
+    With h_blast = h the deposit spans one kernel radius (2.4 lattice spacings): u falls by
+    three orders of magnitude between neighbouring shells and then to the ambient value, the
+    conductivity moves heat across that edge within one Courant step, and the accelerations
+    change by 40% (rms) in the first step, which the leapfrog turns into a 1e-3 energy error
+    (docs/hydro.md, "Energy conservation of the leapfrog")."""
     ndim = p.ndim
     lo, hi = [-0.5] * 3, [0.5] * 3
     x = cubic_lattice(lo, hi, 1.0 / p.nx, ndim)
@@ -44,7 +57,7 @@ def build(p: SedovParams, units) -> InitialConditions:
     h = np.full(n, p.hfact / p.nx)
     kernel = Kernel(p.kernel, ndim)
     r = np.sqrt(np.sum(x**2, axis=1))
-    h_blast = p.hfact / p.nx
+    h_blast = p.blast_hfact * p.hfact / p.nx
     weight = kernel.w(r, h_blast)
     u = np.full(n, p.pressure / ((p.gamma - 1.0) * p.rho))
     u += p.energy * weight / np.sum(mass * weight)
