@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from ashfall.kernels._shapes import NORMS, RADII, kernel_shape
+from ashfall.kernels._shapes import NORMS, RADII, shape_derivative, shape_value
 from ashfall.neighbours._periodic import separation
 
 #: Newton-Raphson iterations before a particle falls back to bisection.
@@ -28,7 +28,7 @@ def _rho_sum(a, h, x, m, phase, indptr, same_end, indices, period, kid, ndim, no
     (NeighbourList) holds the own phase there; the phase test covers an unsplit one."""
     hinv = 1.0 / h
     hinv_d = hinv**ndim
-    f0, _ = kernel_shape(0.0, kid, ndim)
+    f0 = shape_value(0.0, kid, ndim)
     rho = m[a] * norm * f0 * hinv_d
     drhodh = -m[a] * norm * ndim * f0 * hinv_d * hinv
     r2max = (radius * h) ** 2
@@ -40,7 +40,10 @@ def _rho_sum(a, h, x, m, phase, indptr, same_end, indices, period, kid, ndim, no
         _, _, _, r2 = separation(x, a, b, period)
         if r2 < r2max:
             q = np.sqrt(r2) * hinv
-            f, df = kernel_shape(q, kid, ndim)
+            # branch-free in q (shape_value, shape_derivative): the piece of the kernel a
+            # neighbour falls in is a coin toss that a branch mispredicts
+            f = shape_value(q, kid, ndim)
+            df = shape_derivative(q, kid, ndim)
             rho += m[b] * norm * f * hinv_d
             drhodh -= m[b] * norm * (ndim * f + q * df) * hinv_d * hinv
     return rho, drhodh

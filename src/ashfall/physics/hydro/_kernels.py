@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from ashfall.kernels._shapes import NORMS, RADII, kernel_shape
+from ashfall.kernels._shapes import NORMS, RADII, shape_derivative
 from ashfall.neighbours._periodic import separation
 from ashfall.physics.hydro.formulas import (
     conductivity_signal_speed,
@@ -136,8 +136,10 @@ def force_kernel(
             qb = r * hb_inv
             if qa >= radius and qb >= radius:
                 continue
-            _, dfa = kernel_shape(qa, kid, ndim)
-            _, dfb = kernel_shape(qb, kid, ndim)
+            # branch-free in q: which piece of the kernel a pair falls in is a coin toss that
+            # a branch mispredicts (the pair test above stays: it skips the whole pair)
+            dfa = shape_derivative(qa, kid, ndim)
+            dfb = shape_derivative(qb, kid, ndim)
             grad_a = grad_norm_a * dfa
             grad_b = grad_norm[b] * dfb
             r_inv = 1.0 / r
