@@ -5,7 +5,9 @@ Usage: python benchmarks/run.py [--out FILE] [--quick] [--cases NAME,...] [--thr
 A full step is tree + neighbour list + density/h + forces + kick-drift-kick. Each case is
 built once per thread count, warmed up (compilation excluded), then timed over several steps;
 the median step time is reported. numba's cold-cache compile time is measured separately, in a
-subprocess with an empty cache.
+subprocess with an empty cache. Without ``--cases``, the physics benchmarks beside this file
+run too, among them the peak memory per particle of a 10^6-particle hydro run
+(``bench_memory.py``).
 """
 
 from __future__ import annotations
@@ -145,6 +147,9 @@ def main(argv=None) -> int:
 
         quick_dust = ["--nx", "24"] if args.quick else []
         result["dust"] = bench_dust.main(["--threads", str(threads[0]), *quick_dust])
+        import bench_memory
+
+        result["memory"] = bench_memory.main(["--nx", "24" if args.quick else "100"])
         import bench_checksums
 
         result["checksums"] = bench_checksums.main(["--n", "100000"] if args.quick else [])

@@ -96,6 +96,7 @@ class Simulation:
         self.state = ic.state
         self.derivs = Derivatives(self.state.n)
         self.nbrs = None  # the neighbour list of the current state, once computed
+        self._tree = None  # the tree of the particles as reorder() left them
         # the neighbour list of the current state is a view into these buffers
         self._neighbour_workspace = NeighbourWorkspace()
         self._own_phase_only = own_phase_rows(self.modules)
@@ -118,6 +119,8 @@ class Simulation:
         if restart is None:
             for module in self.modules:
                 module.initialise(self.state)
+            if rp.reorder_every > 0:
+                self.reorder()
             self.compute_derivatives()
             self.dt = self.timestep()
         else:
@@ -128,7 +131,9 @@ class Simulation:
         """Neighbours, density and all module derivatives at the current state."""
         state, box, timings = self.state, self.box, self.timings
         t0 = _time.perf_counter()
-        tree = build_tree(state.x, self.ndim, box)
+        tree, self._tree = self._tree, None
+        if tree is None or not np.array_equal(tree.xt, state.x.T):
+            tree = build_tree(state.x, self.ndim, box)
         search_radius = self.kernel.radius * state.h * (1.0 + SKIN)
         # rows split by phase where there is more than one (two-fluid dust, sinks): the
         # one-phase sums and the drag each read only their part of a row
@@ -159,6 +164,7 @@ class Simulation:
             )
         self.density_iterations = int(iterations.max()) if iterations.size else 0
         self.nbrs = nbrs
+        del tree, search_radius  # not needed by the forces: their memory is reused
         self.derivs.zero()
         for module in self.modules:
             module.prepare(state)
@@ -188,9 +194,6 @@ class Simulation:
         t0 = _time.perf_counter()
         for module in self._strang:
             self._split_update(module, 0.5 * dt, kicked=False)
-        every = self.run_params.reorder_every
-        if every > 0 and self.step_count > 0 and self.step_count % every == 0:
-            self.reorder()
         state, derivs = self.state, self.derivs
         active = state.active_mask()
         evolved = self._evolved()
@@ -201,6 +204,12 @@ class Simulation:
         # boundary particles: walls at rest, pistons, inflow reservoirs)
         drift(state.x, state.v, dt, np.ones(state.n, dtype=np.bool_))
         self.box.wrap(state.x)
+        every = self.run_params.reorder_every
+        if every > 0 and self.step_count % every == 0:
+            # after the drift, so that the search reuses this tree, its permutation now the
+            # identity: the neighbour list is then built without a copy into particle order
+            self.reorder()
+            active, evolved = state.active_mask(), self._evolved()
         # the derivatives at t + dt see velocities and energies predicted to t + dt
         half = [(values, values.copy()) for values, _ in evolved]
         v_half = state.v.copy()
@@ -241,9 +250,13 @@ class Simulation:
     def reorder(self) -> None:
         """Store the particles in tree order, so that neighbours sit close in memory (a run
         whose particles mix otherwise reads its neighbours from all over the arrays)."""
-        order = build_tree(self.state.x, self.ndim, self.box).perm
-        self.state.permute(order)
-        self.derivs.permute(order)
+        t0 = _time.perf_counter()
+        tree = build_tree(self.state.x, self.ndim, self.box)
+        self.state.permute(tree.perm)
+        self.derivs.permute(tree.perm)
+        # the tree of the reordered particles, for the next search if they stay where they are
+        self._tree = tree._replace(perm=np.arange(self.state.n, dtype=np.int64))
+        self.timings["tree"] += _time.perf_counter() - t0
 
     def _evolved(self):
         """(values, rate) pairs of every evolved scalar field: u and module fields."""

@@ -25,6 +25,9 @@ class RunParams:
     log_every: int = param(10, "write conserved quantities to the log every N steps", lo=1)
     progress: bool = param(True, "show a progress bar on a terminal")
     reorder_every: int = param(
-        10, "store particles in tree order every N steps, for memory locality (0: never)", lo=0
+        1,
+        "store particles in tree order every N steps, for memory locality and a neighbour "
+        "list held once, not twice (0: never)",
+        lo=0,
     )
     threads: int = param(0, "number of threads (0: numba's default)", lo=0)

@@ -6,7 +6,9 @@ The last passes of the neighbour search, after the pair tests
 their own phase only, :func:`block_compact` copies the block's rows to their places in the
 tree-ordered list, and once all blocks are done :func:`rows_to_particle_order` (or
 :func:`rows_to_particle_order_by_phase`, which splits each row into its own phase and the
-others on the way) moves the rows to particle order.
+others on the way) moves the rows to particle order. Where the particles are stored in tree
+order (:func:`is_identity` of the tree's permutation) the tree-ordered list is the list and
+is not copied: :func:`rows_to_particle_order_by_phase` then splits its rows in place.
 
 These passes know nothing of the pair criterion, only of rows in tree order; a new walk
 that produces per-particle lists in tree order (gravity's near-field pairs, say) can
@@ -91,6 +93,16 @@ def block_compact(
 
 
 @njit(parallel=True, cache=True)
+def is_identity(perm):
+    """Whether ``perm[p] == p`` for every tree position p: the particles are stored in tree
+    order, and the rows in tree order are already in particle order."""
+    moved = 0
+    for p in prange(perm.shape[0]):
+        moved += np.int64(perm[p] != p)
+    return moved == 0
+
+
+@njit(parallel=True, cache=True)
 def rows_to_particle_order(perm, tree_indptr, tree_indices, indptr, indices):
     """Move rows from tree order to particle order (row of tree position p -> row perm[p])."""
     for p in prange(perm.shape[0]):
@@ -114,6 +126,10 @@ def rows_to_particle_order_by_phase(
     those of the other phases, indices[same_end[a]:indptr[a + 1]], each part in the order of
     the unsplit row (stable): a sum over one part adds its terms in the same order as a sum
     over the whole row that skips the other part.
+
+    With ``perm`` the identity, ``indices`` may be ``tree_indices`` itself (the split in
+    place): an entry is read before any write can reach it, the own-phase cursor never
+    passing the entry being read, and each parallel task holds whole rows.
     """
     n = perm.shape[0]
     for task in prange((n + _SPLIT_ROWS - 1) // _SPLIT_ROWS):

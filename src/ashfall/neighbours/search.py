@@ -17,10 +17,11 @@ from ashfall.neighbours.pairs import _SPARSE_TRIAL_FACTOR, AUTO, block_rows
 from ashfall.neighbours.rows import (
     block_compact,
     block_keep_own_phase,
+    is_identity,
     rows_to_particle_order,
     rows_to_particle_order_by_phase,
 )
-from ashfall.neighbours.tree import Tree, tree_order_radii
+from ashfall.neighbours.tree import Tree, finite_range, tree_order_radii
 from ashfall.neighbours.walk import (
     _CHUNK,
     candidate_particles,
@@ -49,6 +50,12 @@ class NeighbourWorkspace:
     which cost more than the copies themselves (sys time of a few tenths of a second per
     step at 10^6 particles). A search given a workspace writes into its buffers instead,
     growing them only when a list is longer than any before.
+
+    A search writes the rows in tree order into ``tree_indices`` and copies them into
+    ``indices`` in particle order; where the particles are stored in tree order (the tree's
+    permutation the identity, as a simulation that reorders them every step keeps them) the
+    list is ``tree_indices`` itself and ``indices`` is not allocated, which halves the
+    memory of the list (0.32 kB per particle of int32 indices at 80 neighbours).
 
     The :class:`NeighbourList` returned by a search with a workspace is a view into it: it
     is valid until the next search with the same workspace. A simulation holds one list at
@@ -280,9 +287,9 @@ def _prepare(tree: Tree, x: np.ndarray, search_radius: np.ndarray, box):
             f"built with (ndim {tree.ndim}, periods {tree.period})"
         )
     if n > 0:
-        if not (np.isfinite(radius).all() and radius.min() >= 0.0):
+        nonfinite, rmin, rmax = finite_range(radius)
+        if nonfinite > 0 or rmin < 0.0:
             raise ValueError("search radii must be finite and non-negative")
-        rmax = radius.max()
         for axis in range(3):
             if period[axis] > 0.0 and rmax >= 0.5 * period[axis]:
                 raise ValueError(
@@ -298,6 +305,12 @@ def _prepare(tree: Tree, x: np.ndarray, search_radius: np.ndarray, box):
         )
     tree.update_radius(radius)
     return tree.xt, rs2
+
+
+def _one_radius(rs2: np.ndarray) -> bool:
+    """Whether every particle has the same (finite) squared radius."""
+    _, lo, hi = finite_range(rs2)
+    return bool(lo == hi)
 
 
 def _neighbour_rows(
@@ -322,8 +335,9 @@ def _neighbour_rows(
        tested against all candidate particles (vectorised) or, where that is estimated to
        cost more, each particle walks the tree with its own radius.
     3. Each block is compacted into a tree-ordered list, finally permuted into particle
-       order. Every leaf writes only its own rows, so the result is race-free and
-       independent of the number of threads.
+       order, unless the particles are stored in tree order (``tree.perm`` the identity):
+       the tree-ordered list is then returned as it is. Every leaf writes only its own
+       rows, so the result is race-free and independent of the number of threads.
 
     Parameters
     ----------
@@ -361,7 +375,7 @@ def _neighbour_rows(
     nleaves = tree.nleaves
     period = tree.period
     cost = np.zeros((nleaves, 4), dtype=np.int64)
-    if symmetric and n > 0 and rs2.min() == rs2.max():
+    if symmetric and n > 0 and _one_radius(rs2):
         # With one radius for all, scatter adds nothing to gather: skip the transpose
         symmetric = False
     cand_indptr, cand_indices = walk_all(
@@ -487,6 +501,15 @@ def _neighbour_rows(
             tree_indices,
         )
         first = last
+    if is_identity(tree.perm):
+        # particles stored in tree order: the tree-ordered rows are the list, and one copy of
+        # it is held instead of two (the rows split by phase in place)
+        indices = tree_indices[: tree_indptr[-1]]
+        if phase is not None:
+            rows_to_particle_order_by_phase(
+                tree.perm, tree_indptr, indices, phase, tree_indptr, indices, same_end
+            )
+        return tree_indptr, indices, cost
     counts = np.empty(n, dtype=np.int64)
     counts[tree.perm] = row_len
     indptr = np.zeros(n + 1, dtype=np.int64)

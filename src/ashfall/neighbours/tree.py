@@ -54,6 +54,12 @@ DEFAULT_LEAF_SIZE = 12
 # thread count (it is anyway, each node's partition being the same sequential operation).
 _TOP_LEVEL_NODES = 256
 
+# Bottom-up passes run in parallel over the subtrees of at most this fraction of the
+# particles (then serially over the few nodes above them); parallel reductions over the
+# particles split them into this many blocks.
+_BOTTOM_UP_SUBTREES = 64
+_REDUCE_BLOCKS = 64
+
 # Relative margin by which the scatter reach boxes are grown, far above the ~1e-16 relative
 # rounding of separations and squared distances, far below anything that costs work.
 _REACH_SLACK = 1e-12
@@ -141,8 +147,10 @@ class Tree(NamedTuple):
         radius = np.ascontiguousarray(search_radius, dtype=np.float64)
         if radius.shape != (self.n,):
             raise ValueError(f"search_radius has shape {radius.shape}, expected ({self.n},)")
-        if self.n > 0 and not (np.isfinite(radius).all() and radius.min() >= 0.0):
-            raise ValueError("search radii must be finite and non-negative")
+        if self.n > 0:
+            nonfinite, rmin, _ = finite_range(radius)
+            if nonfinite > 0 or rmin < 0.0:
+                raise ValueError("search radii must be finite and non-negative")
         _update_node_radius(
             self.xt,
             self.perm,
@@ -152,6 +160,7 @@ class Tree(NamedTuple):
             self.node_count,
             self.node_left,
             self.node_right,
+            self.node_next,
             self.period,
             self.node_hmax,
             self.node_reach_lo,
@@ -181,6 +190,7 @@ class Tree(NamedTuple):
             self.node_count,
             self.node_left,
             self.node_right,
+            self.node_next,
             self.xt,
             self.node_lo,
             self.node_hi,
@@ -259,7 +269,7 @@ def _check_positions(x: np.ndarray, ndim: int) -> np.ndarray:
     x = np.ascontiguousarray(x, dtype=np.float64)
     if x.ndim != 2 or x.shape[1] != 3:
         raise ValueError(f"x must have shape (n, 3), got {x.shape}")
-    if not np.isfinite(x).all():
+    if x.shape[0] > 0 and finite_range(x.reshape(-1))[0] > 0:
         raise ValueError("positions contain NaN or infinity")
     return x
 
@@ -500,8 +510,13 @@ def _build(x, ndim, leaf_size):
     """
     n = x.shape[0]
     # Positions are permuted along with perm so that partitions read contiguous memory.
-    xs = x.copy()
-    perm = np.arange(n, dtype=np.int64)
+    # (in parallel: the serial copies were a tenth of a two-thread build)
+    xs = np.empty_like(x)
+    perm = np.empty(n, dtype=np.int64)
+    for p in prange(n):
+        perm[p] = p
+        for axis in range(3):
+            xs[p, axis] = x[p, axis]
     nnodes = subtree_size(n, leaf_size) if n > 0 else 0
     node_lo = np.zeros((nnodes, 3), dtype=np.float64)
     node_hi = np.zeros((nnodes, 3), dtype=np.float64)
@@ -615,6 +630,7 @@ def _update_node_radius(
     node_count,
     node_left,
     node_right,
+    node_next,
     period,
     node_hmax,
     node_reach_lo,
@@ -640,23 +656,94 @@ def _update_node_radius(
                 hi = max(hi, v + rb + slack)
             node_reach_lo[node, axis] = lo
             node_reach_hi[node, axis] = hi
-    for node in range(node_start.shape[0] - 1, -1, -1):
-        left = node_left[node]
-        if left >= 0:
-            right = node_right[node]
-            node_hmax[node] = max(node_hmax[left], node_hmax[right])
-            for axis in range(3):
-                node_reach_lo[node, axis] = min(
-                    node_reach_lo[left, axis], node_reach_lo[right, axis]
-                )
-                node_reach_hi[node, axis] = max(
-                    node_reach_hi[left, axis], node_reach_hi[right, axis]
-                )
+    roots, above = _bottom_up_order(node_count, node_left, node_next)
+    for r in prange(roots.shape[0]):
+        for node in range(node_next[roots[r]] - 1, roots[r] - 1, -1):
+            _merge_radius(node, node_left, node_right, node_hmax, node_reach_lo, node_reach_hi)
+    for k in range(above.shape[0] - 1, -1, -1):
+        _merge_radius(above[k], node_left, node_right, node_hmax, node_reach_lo, node_reach_hi)
+
+
+@njit(cache=True)
+def _merge_radius(node, node_left, node_right, node_hmax, node_reach_lo, node_reach_hi):
+    """An internal node's radius and reach box from its children's (nothing for a leaf)."""
+    left = node_left[node]
+    if left >= 0:
+        right = node_right[node]
+        node_hmax[node] = max(node_hmax[left], node_hmax[right])
+        for axis in range(3):
+            node_reach_lo[node, axis] = min(node_reach_lo[left, axis], node_reach_lo[right, axis])
+            node_reach_hi[node, axis] = max(node_reach_hi[left, axis], node_reach_hi[right, axis])
+
+
+@njit(cache=True)
+def _bottom_up_order(node_count, node_left, node_next):
+    """The nodes split for a parallel bottom-up pass: ``roots``, the subtrees of at most
+    1/_BOTTOM_UP_SUBTREES of the particles (or leaves) that cover the tree, in preorder, and
+    ``above``, the nodes above them, in preorder. Each subtree ``roots[r]`` is the index range
+    ``roots[r]..node_next[roots[r]] - 1`` (preorder), so a pass from its last node down to its
+    root is bottom-up within it, and the subtrees are disjoint; ``above`` in reverse is
+    bottom-up for the rest (children have larger indices than their parents)."""
+    nnodes = node_count.shape[0]
+    if nnodes == 0:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    limit = max(1, node_count[0] // _BOTTOM_UP_SUBTREES)
+    roots = np.empty(nnodes, dtype=np.int64)
+    above = np.empty(nnodes, dtype=np.int64)
+    nroots = 0
+    nabove = 0
+    node = 0
+    while node < nnodes:
+        if node_left[node] < 0 or node_count[node] <= limit:
+            roots[nroots] = node
+            nroots += 1
+            node = node_next[node]
+        else:
+            above[nabove] = node
+            nabove += 1
+            node += 1
+    return roots[:nroots].copy(), above[:nabove].copy()
+
+
+@njit(parallel=True, cache=True)
+def finite_range(values):
+    """Number of non-finite entries of a 1-D array, and the minimum and maximum of the finite
+    ones (inf and -inf if none), in parallel over blocks: the checks of every search and
+    build, which numpy makes in serial passes."""
+    n = values.shape[0]
+    nonfinite = np.zeros(_REDUCE_BLOCKS, dtype=np.int64)
+    lo = np.full(_REDUCE_BLOCKS, np.inf)
+    hi = np.full(_REDUCE_BLOCKS, -np.inf)
+    for b in prange(_REDUCE_BLOCKS):
+        bad = 0
+        block_lo = np.inf
+        block_hi = -np.inf
+        for i in range(b * n // _REDUCE_BLOCKS, (b + 1) * n // _REDUCE_BLOCKS):
+            v = values[i]
+            if np.isfinite(v):
+                block_lo = min(block_lo, v)
+                block_hi = max(block_hi, v)
+            else:
+                bad += 1
+        nonfinite[b] = bad
+        lo[b] = block_lo
+        hi[b] = block_hi
+    return nonfinite.sum(), lo.min(), hi.max()
 
 
 @njit(parallel=True, cache=True)
 def _refit_boxes(
-    x, perm, leaves, node_start, node_count, node_left, node_right, xt, node_lo, node_hi
+    x,
+    perm,
+    leaves,
+    node_start,
+    node_count,
+    node_left,
+    node_right,
+    node_next,
+    xt,
+    node_lo,
+    node_hi,
 ):
     """Copy x into tree order (xt) and recompute the leaf boxes, then the others bottom-up."""
     for k in prange(leaves.shape[0]):
@@ -672,13 +759,23 @@ def _refit_boxes(
                 hi = max(hi, v)
             node_lo[node, axis] = lo
             node_hi[node, axis] = hi
-    for node in range(node_start.shape[0] - 1, -1, -1):
-        left = node_left[node]
-        if left >= 0:
-            right = node_right[node]
-            for axis in range(3):
-                node_lo[node, axis] = min(node_lo[left, axis], node_lo[right, axis])
-                node_hi[node, axis] = max(node_hi[left, axis], node_hi[right, axis])
+    roots, above = _bottom_up_order(node_count, node_left, node_next)
+    for r in prange(roots.shape[0]):
+        for node in range(node_next[roots[r]] - 1, roots[r] - 1, -1):
+            _merge_box(node, node_left, node_right, node_lo, node_hi)
+    for k in range(above.shape[0] - 1, -1, -1):
+        _merge_box(above[k], node_left, node_right, node_lo, node_hi)
+
+
+@njit(cache=True)
+def _merge_box(node, node_left, node_right, node_lo, node_hi):
+    """An internal node's box from its children's (nothing for a leaf)."""
+    left = node_left[node]
+    if left >= 0:
+        right = node_right[node]
+        for axis in range(3):
+            node_lo[node, axis] = min(node_lo[left, axis], node_lo[right, axis])
+            node_hi[node, axis] = max(node_hi[left, axis], node_hi[right, axis])
 
 
 @njit(parallel=True, cache=True)
@@ -702,10 +799,9 @@ def tree_order_radii(x, radius, perm, xt):
     """
     n = perm.shape[0]
     rs2 = np.empty(n, dtype=np.float64)
-    moved = np.zeros(n, dtype=np.uint8)
+    nmoved = 0
     for p in prange(n):
         a = perm[p]
         rs2[p] = radius[a] * radius[a]
-        if x[a, 0] != xt[0, p] or x[a, 1] != xt[1, p] or x[a, 2] != xt[2, p]:
-            moved[p] = 1
-    return rs2, moved.sum()
+        nmoved += np.int64(x[a, 0] != xt[0, p] or x[a, 1] != xt[1, p] or x[a, 2] != xt[2, p])
+    return rs2, nmoved

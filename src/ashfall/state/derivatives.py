@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ashfall.state._permute_kernels import check_order, permuted
+
 
 class Derivatives:
     """Per-step rates of change, zeroed before the modules add into them.
@@ -34,11 +36,12 @@ class Derivatives:
 
     def permute(self, order) -> None:
         """Reorder the rows as :meth:`ParticleState.permute` does."""
-        self.a = np.ascontiguousarray(self.a[order])
-        self.dudt = np.ascontiguousarray(self.dudt[order])
-        self.signal_speed = np.ascontiguousarray(self.signal_speed[order])
+        order = check_order(order, self.a.shape[0])
+        self.a = permuted(self.a, order)
+        self.dudt = permuted(self.dudt, order)
+        self.signal_speed = permuted(self.signal_speed, order)
         for name, arr in self.rates.items():
-            self.rates[name] = np.ascontiguousarray(arr[order])
+            self.rates[name] = permuted(arr, order)
 
     def zero(self) -> None:
         self.a[:] = 0.0

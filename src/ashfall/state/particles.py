@@ -10,6 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ashfall.state._permute_kernels import check_order, permuted
+
 #: Particle type codes; ``boundary`` particles keep their velocity and internal energy
 #: fixed (Phantom's ``iboundary``) and supply the open edges of shock tubes.
 PARTICLE_TYPES = {"gas": 0, "dust": 1, "sink": 2, "boundary": 3}
@@ -145,10 +147,11 @@ class ParticleState:
 
     def permute(self, order: np.ndarray) -> None:
         """Reorder every particle array by ``order`` (new row i is old row order[i])."""
+        order = check_order(order, self.n)
         for name in ("x", "v", "m", "h", "u", "rho", "omega", "ptype", "ids"):
-            setattr(self, name, np.ascontiguousarray(getattr(self, name)[order]))
+            setattr(self, name, permuted(getattr(self, name), order))
         for name, arr in self.fields.items():
-            self.fields[name] = np.ascontiguousarray(arr[order])
+            self.fields[name] = permuted(arr, order)
 
     def phase(self) -> np.ndarray:
         """Which fluid each particle belongs to, as int8: 0 gas (boundary particles are gas),

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 from numba import njit, prange
 
@@ -297,31 +298,79 @@ def _kernel_sum_row(
     return total, found
 
 
-@njit(cache=True)
 def transpose_partners(phase, pair_start, pair_end, pair_indices, offset):
     """The dust rows' drag partners from the gas rows' (a list whose dust rows hold dust
     only, ``NeighbourList.own_phase_only``): every gas partner j of dust i is a pair (j, i),
     so dust i's partners are the gas rows that list it, in ascending order, written to
     ``pair_indices`` from ``offset`` on and bounded by ``pair_start[i]``, ``pair_end[i]``.
-    Serial (a counting sort, two sweeps of the gas partners): a parallel scatter would race,
-    and it costs a few percent of the drag's passes."""
+    In parallel over one task per thread (:func:`transpose_partners_tasks`; the thread count
+    is read here, as a compiled function that reads it cannot be cached); the result does not
+    depend on the number of tasks."""
+    ntasks = max(1, min(numba.get_num_threads(), phase.shape[0]))
+    transpose_partners_tasks(phase, pair_start, pair_end, pair_indices, offset, ntasks)
+
+
+# dust rows per block of the parallel prefix sum of :func:`transpose_partners_tasks`
+_SCAN_BLOCKS = 64
+
+
+@njit(parallel=True, cache=True)
+def transpose_partners_tasks(phase, pair_start, pair_end, pair_indices, offset, ntasks):
+    """:func:`transpose_partners` as a stable counting sort of the (j, i) pairs by i, split
+    into ``ntasks`` tasks over consecutive gas rows without races: each task counts its pairs
+    per dust particle in a row of its own (``ntasks`` x n int32), a prefix sum over the dust
+    particles and, within each, over the tasks gives every task its own slots in each dust
+    row, and the tasks then write their gas indices there. Task t's slots of dust i follow
+    those of tasks before it, which hold smaller gas indices, so each row is in ascending
+    order whatever ``ntasks`` is."""
     n = phase.shape[0]
-    count = np.zeros(n, dtype=np.int64)
-    for j in range(n):
-        if phase[j] == GAS:
-            for k in range(pair_start[j], pair_end[j]):
-                count[pair_indices[k]] += 1
-    for i in range(n):
-        if phase[i] == DUST:
-            pair_start[i] = offset
-            pair_end[i] = offset
-            offset += count[i]
-    for j in range(n):
-        if phase[j] == GAS:
-            for k in range(pair_start[j], pair_end[j]):
-                i = pair_indices[k]
-                pair_indices[pair_end[i]] = j
-                pair_end[i] += 1
+    # tasks of about equal numbers of pairs (the gas rows' pairs lie in row order)
+    bounds = np.empty(ntasks + 1, dtype=np.int64)
+    bounds[0] = 0
+    bounds[ntasks] = n
+    total = pair_start[n] if n > 0 else 0
+    for t in range(1, ntasks):
+        bounds[t] = max(bounds[t - 1], np.searchsorted(pair_start[:n], t * total // ntasks))
+    counts = np.zeros((ntasks, n), dtype=np.int32)
+    for t in prange(ntasks):
+        for j in range(bounds[t], bounds[t + 1]):
+            if phase[j] == GAS:
+                for k in range(pair_start[j], pair_end[j]):
+                    counts[t, pair_indices[k]] += 1
+    # the dust rows from offset on, in particle order: block sums, then each block in turn
+    nblocks = min(_SCAN_BLOCKS, max(n, 1))
+    block_base = np.zeros(nblocks + 1, dtype=np.int64)
+    for b in prange(nblocks):
+        size = 0
+        for i in range(b * n // nblocks, (b + 1) * n // nblocks):
+            if phase[i] == DUST:
+                for t in range(ntasks):
+                    size += counts[t, i]
+        block_base[b + 1] = size
+    block_base[0] = offset
+    for b in range(nblocks):
+        block_base[b + 1] += block_base[b]
+    for b in prange(nblocks):
+        base = block_base[b]
+        for i in range(b * n // nblocks, (b + 1) * n // nblocks):
+            if phase[i] == DUST:
+                pair_start[i] = base
+                # counts become each task's first slot in row i, relative to its start
+                slot = 0
+                for t in range(ntasks):
+                    c = counts[t, i]
+                    counts[t, i] = slot
+                    slot += c
+                base += slot
+                pair_end[i] = base
+    # the dust rows lie beyond the gas rows' pairs (offset), which are only read here
+    for t in prange(ntasks):
+        for j in range(bounds[t], bounds[t + 1]):
+            if phase[j] == GAS:
+                for k in range(pair_start[j], pair_end[j]):
+                    i = pair_indices[k]
+                    pair_indices[pair_start[i] + counts[t, i]] = j
+                    counts[t, i] += 1
 
 
 @njit(parallel=True, cache=True, fastmath={"contract"})

@@ -88,7 +88,10 @@ def force_kernel(
 
     Also returns div v (Price 2012, eq. 31 with the grad-h term) and the largest pairwise
     signal speed max_b [max(c_a, c_b) + beta max(-v_ab.r_hat, 0)] for the Courant condition.
-    Each iteration writes only particle a: no races, and the result is independent of the
+    The acceleration and du/dt (where ``evolve_u``) are added into ``accel`` and ``dudt``, the
+    signal speed raises ``vsig_max`` where larger: they are the run's Derivatives arrays, and
+    no per-step copy of them is made (0.04 kB per particle). Each iteration writes only
+    particle a: no races, and the result is independent of the
     thread count. The per-particle factors come from :func:`particle_factors`.
     """
     n = x.shape[0]
@@ -96,12 +99,7 @@ def force_kernel(
     for a in prange(n):
         if phase[a] != 0:
             # pressure forces act between gas particles only (dust is pressureless)
-            accel[a, 0] = 0.0
-            accel[a, 1] = 0.0
-            accel[a, 2] = 0.0
-            dudt[a] = 0.0
             divv[a] = 0.0
-            vsig_max[a] = 0.0
             continue
         ha_inv = h_inv[a]
         grad_norm_a = grad_norm[a]
@@ -177,12 +175,15 @@ def force_kernel(
             vs = cmax + (beta * (-vdotr) if vdotr < 0.0 else 0.0)
             if vs > vsig:
                 vsig = vs
-        accel[a, 0] = ax
-        accel[a, 1] = ay
-        accel[a, 2] = az
-        dudt[a] = du
+        accel[a, 0] += ax
+        accel[a, 1] += ay
+        accel[a, 2] += az
+        if evolve_u:
+            dudt[a] += du
         divv[a] = div / omega_rho_a
-        vsig_max[a] = vsig
+        # written as a test that a NaN passes, as np.maximum propagates it
+        if not vsig <= vsig_max[a]:
+            vsig_max[a] = vsig
 
 
 @njit(parallel=True, cache=True)

@@ -62,9 +62,6 @@ class Hydro(PhysicsModule):
 
     def compute_derivatives(self, state, nbrs, box, derivs):
         p = self.params
-        accel = np.empty((state.n, 3))
-        dudt = np.empty(state.n)
-        vsig = np.empty(state.n)
         divv = state["velocity_divergence"]
         h_inv, grad_norm, omega_rho, p_term = (np.empty(state.n) for _ in range(4))
         _kernels.particle_factors(
@@ -102,15 +99,11 @@ class Hydro(PhysicsModule):
             p.beta,
             p.alpha_u if self.evolve_u else 0.0,
             self.evolve_u,
-            accel,
-            dudt,
+            derivs.a,
+            derivs.dudt,
             divv,
-            vsig,
+            derivs.signal_speed,
         )
-        derivs.a += accel
-        if self.evolve_u:
-            derivs.dudt += dudt
-        np.maximum(derivs.signal_speed, vsig, out=derivs.signal_speed)
         if self.switch_on:
             rate = derivs.rate("alpha", (state.n,))
             _kernels.switch_rate_kernel(
