@@ -208,7 +208,7 @@ class Simulation:
         if every > 0 and self.step_count % every == 0:
             # after the drift, so that the search reuses this tree, its permutation now the
             # identity: the neighbour list is then built without a copy into particle order
-            self.reorder()
+            t0 += self.reorder()
             active, evolved = state.active_mask(), self._evolved()
         # the derivatives at t + dt see velocities and energies predicted to t + dt
         half = [(values, values.copy()) for values, _ in evolved]
@@ -247,16 +247,23 @@ class Simulation:
         else:
             module.implicit_update(self.state, self.nbrs, self.box, dt)
 
-    def reorder(self) -> None:
+    def reorder(self) -> float:
         """Store the particles in tree order, so that neighbours sit close in memory (a run
-        whose particles mix otherwise reads its neighbours from all over the arrays)."""
+        whose particles mix otherwise reads its neighbours from all over the arrays), and keep
+        that tree for the next search, which then holds one copy of the neighbour list, not
+        two (:class:`~ashfall.neighbours.search.NeighbourWorkspace`). Returns its wall time,
+        counted in ``timings["tree"]``."""
         t0 = _time.perf_counter()
         tree = build_tree(self.state.x, self.ndim, self.box)
         self.state.permute(tree.perm)
         self.derivs.permute(tree.perm)
         # the tree of the reordered particles, for the next search if they stay where they are
         self._tree = tree._replace(perm=np.arange(self.state.n, dtype=np.int64))
-        self.timings["tree"] += _time.perf_counter() - t0
+        # the search's tree, built here: timed as the tree stage (returned, for the step to
+        # leave out of its integration time)
+        elapsed = _time.perf_counter() - t0
+        self.timings["tree"] += elapsed
+        return elapsed
 
     def _evolved(self):
         """(values, rate) pairs of every evolved scalar field: u and module fields."""

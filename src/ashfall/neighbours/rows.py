@@ -102,6 +102,37 @@ def is_identity(perm):
     return moved == 0
 
 
+# blocks of the parallel prefix sum of :func:`particle_order_offsets`
+_SCAN_BLOCKS = 64
+
+
+@njit(parallel=True, cache=True)
+def particle_order_offsets(perm, row_len, indptr):
+    """Row offsets in particle order: ``indptr[a + 1] - indptr[a] = row_len[p]`` for
+    ``a = perm[p]``, ``indptr[0] = 0``, in parallel (a prefix sum by blocks; numpy's scatter
+    and cumsum ran on one thread). ``perm`` is a permutation, so each particle's length is
+    written once."""
+    n = perm.shape[0]
+    counts = np.empty(n, dtype=np.int64)
+    for p in prange(n):
+        counts[perm[p]] = row_len[p]
+    nblocks = min(_SCAN_BLOCKS, max(n, 1))
+    base = np.zeros(nblocks + 1, dtype=np.int64)
+    for b in prange(nblocks):
+        total = 0
+        for a in range(b * n // nblocks, (b + 1) * n // nblocks):
+            total += counts[a]
+        base[b + 1] = total
+    for b in range(nblocks):
+        base[b + 1] += base[b]
+    indptr[0] = 0
+    for b in prange(nblocks):
+        total = base[b]
+        for a in range(b * n // nblocks, (b + 1) * n // nblocks):
+            total += counts[a]
+            indptr[a + 1] = total
+
+
 @njit(parallel=True, cache=True)
 def rows_to_particle_order(perm, tree_indptr, tree_indices, indptr, indices):
     """Move rows from tree order to particle order (row of tree position p -> row perm[p])."""

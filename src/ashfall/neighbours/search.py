@@ -18,6 +18,7 @@ from ashfall.neighbours.rows import (
     block_compact,
     block_keep_own_phase,
     is_identity,
+    particle_order_offsets,
     rows_to_particle_order,
     rows_to_particle_order_by_phase,
 )
@@ -510,10 +511,8 @@ def _neighbour_rows(
                 tree.perm, tree_indptr, indices, phase, tree_indptr, indices, same_end
             )
         return tree_indptr, indices, cost
-    counts = np.empty(n, dtype=np.int64)
-    counts[tree.perm] = row_len
-    indptr = np.zeros(n + 1, dtype=np.int64)
-    np.cumsum(counts, out=indptr[1:])
+    indptr = np.empty(n + 1, dtype=np.int64)
+    particle_order_offsets(tree.perm, row_len, indptr)
     indices = workspace.take("indices", int(indptr[-1]))[: indptr[-1]]
     if phase is None:
         rows_to_particle_order(tree.perm, tree_indptr, tree_indices, indptr, indices)
