@@ -104,8 +104,9 @@ class Simulation:
         self.state = ic.state
         self.derivs = Derivatives(self.state.n)
         self.nbrs = None  # the neighbour list of the current state, once computed
-        # with block steps, the tree of the last full evaluation, refitted between them
+        # with block steps, the tree of the evaluations since the last rebuild, refitted
         self.block_tree = None
+        self._reordered_tree = None  # the tree of the particles as reorder() left them
         # the neighbour list of the current state is a view into these buffers
         self._neighbour_workspace = NeighbourWorkspace()
         self._own_phase_only = own_phase_rows(self.modules)
@@ -139,6 +140,8 @@ class Simulation:
         if restart is None:
             for module in self.modules:
                 module.initialise(self.state)
+            if rp.reorder_every > 0:
+                self.reorder()
             self.compute_derivatives()
             if self.clock is None:
                 self.dt = self.timestep()
@@ -174,10 +177,12 @@ class Simulation:
         if partial and tree is not None and tree.n == state.n:
             # block steps between full evaluations: the tree keeps its topology and takes the
             # drifted positions (node boxes recomputed), a pass over the particles instead of
-            # a sort; it is rebuilt whenever every particle is active
+            # a sort; it is rebuilt at reorders and whenever every particle is active
             tree.refit(state.x)
         else:
-            tree = build_tree(state.x, self.ndim, box)
+            tree, self._reordered_tree = self._reordered_tree, None
+            if tree is None or not np.array_equal(tree.xt, state.x.T):
+                tree = build_tree(state.x, self.ndim, box)
         if self.clock is not None:
             self.block_tree = tree
         search_radius = self.kernel.radius * state.h * (1.0 + SKIN)
@@ -223,6 +228,7 @@ class Simulation:
             )
         self.density_iterations = int(iterations.max()) if iterations.size else 0
         self.nbrs = nbrs
+        del tree, search_radius  # not needed by the forces: their memory is reused
         self.derivs.active = active
         if active.shape[0] == state.n:
             self.derivs.zero()
@@ -432,15 +438,18 @@ class Simulation:
         """Advance block steps to the next time at which some particle's step ends."""
         clock, state = self.clock, self.state
         t0 = _time.perf_counter()
-        every = self.run_params.reorder_every
-        if every > 0 and self.step_count > 0 and self.step_count % every == 0:
-            self.reorder()
-        if not clock.in_block:
+        starting = not clock.in_block
+        if starting:
             self._start_block()
         ti_next = int(clock.ti_end.min())
         t_next = clock.time_at(ti_next, clock.t_end)
         _blocks.drift_all(state.x, clock.v_half, t_next - self.time)
         self.box.wrap(state.x)
+        if starting and self.run_params.reorder_every > 0:
+            # block steps store the particles in tree order at the start of every block
+            # (after the drift, so that the search takes this tree, its permutation the
+            # identity); between, the tree is refitted and keeps that order
+            t0 += self.reorder()
         # the hydro module's div v, where it runs (dust-only runs have no density to predict)
         if "velocity_divergence" in state.fields:
             _blocks.predict_density(
@@ -512,9 +521,6 @@ class Simulation:
         t0 = _time.perf_counter()
         for module in self._strang:
             self._split_update(module, 0.5 * dt, kicked=False)
-        every = self.run_params.reorder_every
-        if every > 0 and self.step_count > 0 and self.step_count % every == 0:
-            self.reorder()
         state, derivs = self.state, self.derivs
         active = state.active_mask()
         evolved = self._evolved()
@@ -525,6 +531,12 @@ class Simulation:
         # boundary particles: walls at rest, pistons, inflow reservoirs)
         drift(state.x, state.v, dt, np.ones(state.n, dtype=np.bool_))
         self.box.wrap(state.x)
+        every = self.run_params.reorder_every
+        if every > 0 and self.step_count % every == 0:
+            # after the drift, so that the search reuses this tree, its permutation now the
+            # identity: the neighbour list is then built without a copy into particle order
+            t0 += self.reorder()
+            active, evolved = state.active_mask(), self._evolved()
         # the derivatives at t + dt see velocities and energies predicted to t + dt
         half = [(values, values.copy()) for values, _ in evolved]
         v_half = state.v.copy()
@@ -562,17 +574,28 @@ class Simulation:
         else:
             module.implicit_update(self.state, self.nbrs, self.box, dt)
 
-    def reorder(self) -> None:
+    def reorder(self) -> float:
         """Store the particles in tree order, so that neighbours sit close in memory (a run
-        whose particles mix otherwise reads its neighbours from all over the arrays)."""
-        order = build_tree(self.state.x, self.ndim, self.box).perm
-        self.state.permute(order)
-        self.derivs.permute(order)
+        whose particles mix otherwise reads its neighbours from all over the arrays), and keep
+        that tree for the next search, which then holds one copy of the neighbour list, not
+        two (:class:`~ashfall.neighbours.search.NeighbourWorkspace`). Returns its wall time,
+        counted in ``timings["tree"]``."""
+        t0 = _time.perf_counter()
+        tree = build_tree(self.state.x, self.ndim, self.box)
+        self.state.permute(tree.perm)
+        self.derivs.permute(tree.perm)
         if self.clock is not None:
-            self.clock.permute(order)
-        # the list's and the tree's indices refer to the old order
+            self.clock.permute(tree.perm)
+        # the list's and the block tree's indices refer to the old order
         self.nbrs = None
         self.block_tree = None
+        # the tree of the reordered particles, for the next search if they stay where they are
+        self._reordered_tree = tree._replace(perm=np.arange(self.state.n, dtype=np.int64))
+        # the search's tree, built here: timed as the tree stage (returned, for the step to
+        # leave out of its integration time)
+        elapsed = _time.perf_counter() - t0
+        self.timings["tree"] += elapsed
+        return elapsed
 
     def _evolved(self):
         """(values, rate) pairs of every evolved scalar field: u and module fields."""

@@ -6,7 +6,9 @@ The last passes of the neighbour search, after the pair tests
 their own phase only, :func:`block_compact` copies the block's rows to their places in the
 tree-ordered list, and once all blocks are done :func:`rows_to_particle_order` (or
 :func:`rows_to_particle_order_by_phase`, which splits each row into its own phase and the
-others on the way) moves the rows to particle order.
+others on the way) moves the rows to particle order. Where the particles are stored in tree
+order (:func:`is_identity` of the tree's permutation) the tree-ordered list is the list and
+is not copied: :func:`rows_to_particle_order_by_phase` then splits its rows in place.
 
 These passes know nothing of the pair criterion, only of rows in tree order; a new walk
 that produces per-particle lists in tree order (gravity's near-field pairs, say) can
@@ -92,6 +94,47 @@ def block_compact(
 
 
 @njit(parallel=True, cache=True)
+def is_identity(perm):
+    """Whether ``perm[p] == p`` for every tree position p: the particles are stored in tree
+    order, and the rows in tree order are already in particle order."""
+    moved = 0
+    for p in prange(perm.shape[0]):
+        moved += np.int64(perm[p] != p)
+    return moved == 0
+
+
+# blocks of the parallel prefix sum of :func:`particle_order_offsets`
+_SCAN_BLOCKS = 64
+
+
+@njit(parallel=True, cache=True)
+def particle_order_offsets(perm, row_len, indptr):
+    """Row offsets in particle order: ``indptr[a + 1] - indptr[a] = row_len[p]`` for
+    ``a = perm[p]``, ``indptr[0] = 0``, in parallel (a prefix sum by blocks; numpy's scatter
+    and cumsum ran on one thread). ``perm`` is a permutation, so each particle's length is
+    written once."""
+    n = perm.shape[0]
+    counts = np.empty(n, dtype=np.int64)
+    for p in prange(n):
+        counts[perm[p]] = row_len[p]
+    nblocks = min(_SCAN_BLOCKS, max(n, 1))
+    base = np.zeros(nblocks + 1, dtype=np.int64)
+    for b in prange(nblocks):
+        total = 0
+        for a in range(b * n // nblocks, (b + 1) * n // nblocks):
+            total += counts[a]
+        base[b + 1] = total
+    for b in range(nblocks):
+        base[b + 1] += base[b]
+    indptr[0] = 0
+    for b in prange(nblocks):
+        total = base[b]
+        for a in range(b * n // nblocks, (b + 1) * n // nblocks):
+            total += counts[a]
+            indptr[a + 1] = total
+
+
+@njit(parallel=True, cache=True)
 def rows_to_particle_order(perm, tree_indptr, tree_indices, indptr, indices):
     """Move rows from tree order to particle order (row of tree position p -> row perm[p])."""
     for p in prange(perm.shape[0]):
@@ -115,6 +158,10 @@ def rows_to_particle_order_by_phase(
     those of the other phases, indices[same_end[a]:indptr[a + 1]], each part in the order of
     the unsplit row (stable): a sum over one part adds its terms in the same order as a sum
     over the whole row that skips the other part.
+
+    With ``perm`` the identity, ``indices`` may be ``tree_indices`` itself (the split in
+    place): an entry is read before any write can reach it, the own-phase cursor never
+    passing the entry being read, and each parallel task holds whole rows.
     """
     n = perm.shape[0]
     for task in prange((n + _SPLIT_ROWS - 1) // _SPLIT_ROWS):
