@@ -118,9 +118,10 @@ def _exchange_transient(integrator, e_gas0, planck_ratio=1.0):
     s = sim.state
     p = sim.config.sections["setup"]
     to_cgs = sim.units.cgs_factor(M=1, L=-1, t=-2)
-    assert np.ptp(s.rho) == 0.0 and s.rho[0] * sim.units.cgs_factor(M=1, L=-3) == pytest.approx(
-        p.rho, rel=1e-10
-    )
+    # uniform to round-off: the sums' order follows the neighbour rows, which differ between
+    # particles (4e-16 relative, far below the bars)
+    assert np.ptp(s.rho) <= 1e-14 * s.rho[0]
+    assert s.rho[0] * sim.units.cgs_factor(M=1, L=-3) == pytest.approx(p.rho, rel=1e-10)
     e_eq = exchange_equilibrium(p.rho, e_gas0, p.radiation_energy_density, p.gamma, p.mu)
     rad_eq = e_gas0 + p.radiation_energy_density - e_eq
     t_c = e_eq / (4.0 * C_CGS * p.opacity * p.rho * rad_eq)
