@@ -327,10 +327,8 @@ class Simulation:
         if clock.shift is not None:
             if nbrs is None:
                 nbrs = self._limiter_neighbours()
-            source = wanted if everyone else clock.bins
-            _blocks.neighbour_limit(
-                idx,
-                source,
+            # the SPH pairs both limiter passes test, and the bin shift they allow
+            pairs = (
                 state.x,
                 state.h,
                 nbrs.indptr,
@@ -338,8 +336,9 @@ class Simulation:
                 period,
                 self.kernel.kid,
                 clock.shift,
-                limit,
             )
+            source = wanted if everyone else clock.bins
+            _blocks.neighbour_limit(idx, source, *pairs, limit)
         deepest = _blocks.start_steps(
             idx,
             clock.bins,
@@ -359,18 +358,7 @@ class Simulation:
         old_end = woken
         if clock.shift is not None:
             required = np.zeros(n, dtype=np.int64)
-            _blocks.wake_requirements(
-                idx,
-                clock.bins,
-                state.x,
-                state.h,
-                nbrs.indptr,
-                nbrs.indices,
-                period,
-                self.kernel.kid,
-                clock.shift,
-                required,
-            )
+            _blocks.wake_requirements(idx, clock.bins, *pairs, required)
             woken = np.empty(n, dtype=np.int64)
             old_end = np.empty(n, dtype=np.int64)
             count = _blocks.wake(

@@ -67,6 +67,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from ashfall.integrate.blocks import ARRAYS as _CLOCK_ARRAYS
 from ashfall.kernels import KERNEL_LONG_NAMES, Kernel
 from ashfall.state import Box, ParticleState
 from ashfall.state.particles import CORE_FIELDS, FieldSpec
@@ -600,19 +601,6 @@ def _write(f: h5py.File, sim, checksums: bool = True) -> None:
         ru.attrs[key] = _bytes(value)
 
 
-#: The per-particle arrays of the block-step clock a restart needs (BlockClock attributes).
-_CLOCK_ARRAYS = (
-    "bins",
-    "ti_begin",
-    "ti_end",
-    "dt_crit",
-    "criterion",
-    "dt_step",
-    "v_half",
-    "omega_eval",
-    "t_eval",
-    "omega_rate",
-)
 _CLOCK_SCALARS = ("block", "t0", "t_end", "ti", "in_block", "max_bins")
 
 
