@@ -235,6 +235,9 @@ def problem_sedov_cold(out, nx=64):
             abs(energy) <= 1e-3,
             f"global steps {runs['global'][2]:+.2e}",
             png,
+            # measured at 64^3: individual -1.49e-3, global -1.19e-3
+            "at C_cour 0.3 the global leapfrog itself loses 1.2e-3 here, most of it in the "
+            "blast's first steps (second order in dt); block steps add 3e-4",
         )
     )
     rows.append(
