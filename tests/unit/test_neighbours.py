@@ -15,6 +15,7 @@ from ashfall.neighbours.search import (
     _prepare,
 )
 from ashfall.neighbours.tree import split_count, subtree_size
+from ashfall.neighbours.walk import STORED_CANDIDATES
 from ashfall.state.box import Box
 
 # h = ETA (m / rho)^(1/3) puts (4 pi / 3) (2 ETA)^3 = 58 neighbours within 2h in 3D
@@ -188,9 +189,16 @@ def test_many_candidates_per_leaf():
     x = positions("uniform", 800, box, rng)
     radius = rng.uniform(0.05, 0.6, x.shape[0])
     tree = build_tree(x, 3, box, leaf_size=2)
+    active = rng.random(x.shape[0]) < 0.3
     for symmetric in (False, True):
         nbrs = find_neighbours(tree, x, radius, box, symmetric=symmetric)
         assert_same_sets(nbrs, brute_force(x, radius, box.period_array(), symmetric))
+        # and the walks from the active particles, which store as many candidates
+        part = find_neighbours(tree, x, radius, box, symmetric=symmetric, active=active)
+        _assert_active_rows(part, nbrs, active)
+    xt, rs2 = _prepare(tree, x, radius, box)
+    _, _, cost = _neighbour_rows(tree, xt, rs2, True, active_t=active[tree.perm].view(np.uint8))
+    assert cost[:, 3].max() > STORED_CANDIDATES
 
 
 def test_row_properties():
