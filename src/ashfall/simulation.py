@@ -22,8 +22,8 @@ import numpy as np
 from ashfall import registry
 from ashfall.integrate import _block_kernels as _blocks
 from ashfall.integrate.blocks import ARRAYS as CLOCK_ARRAYS
-from ashfall.integrate.blocks import BlockClock, as_rows
-from ashfall.integrate.leapfrog import drift, kick
+from ashfall.integrate.blocks import BlockClock
+from ashfall.integrate.leapfrog import as_rows, drift, kick
 from ashfall.integrate.timestep import (
     CRITERIA,
     TimestepCollapse,
@@ -587,10 +587,7 @@ class Simulation:
 
     def _evolved(self):
         """(values, rate) pairs of every evolved scalar field: u and module fields."""
-        pairs = [(self.state.u, self.derivs.dudt)]
-        for name, rate in self.derivs.rates.items():
-            pairs.append((self.state.fields[name], rate))
-        return pairs
+        return [(values, rate) for _, values, rate in self._evolved_named()]
 
     # --- checks ---------------------------------------------------------------------------
     def check_finite(self, rows: np.ndarray | None = None) -> None:

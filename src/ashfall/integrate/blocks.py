@@ -26,6 +26,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ashfall.state._permute_kernels import permuted
+
 
 class BlockClock:
     """The per-particle time-step state of block steps.
@@ -100,8 +102,8 @@ class BlockClock:
     def permute(self, order: np.ndarray) -> None:
         """Reorder the rows as :meth:`ParticleState.permute` does."""
         for name in ARRAYS:
-            setattr(self, name, np.ascontiguousarray(getattr(self, name)[order]))
-        self.half = {k: np.ascontiguousarray(v[order]) for k, v in self.half.items()}
+            setattr(self, name, permuted(getattr(self, name), order))
+        self.half = {k: permuted(v, order) for k, v in self.half.items()}
 
 
 #: The per-particle arrays of a clock (what a restart restores and a reorder permutes).
@@ -117,8 +119,3 @@ ARRAYS = (
     "t_eval",
     "omega_rate",
 )
-
-
-def as_rows(array: np.ndarray) -> np.ndarray:
-    """A (n, k) view of a particle array of shape (n,) or (n, k)."""
-    return array.reshape(array.shape[0], -1)

@@ -21,14 +21,14 @@ def _axpy_active(values, rates, dt, active):
                 values[a, k] += dt * rates[a, k]
 
 
-def _as_rows(array: np.ndarray) -> np.ndarray:
+def as_rows(array: np.ndarray) -> np.ndarray:
     """A (n, k) view of a particle array of shape (n,) or (n, k)."""
     return array.reshape(array.shape[0], -1)
 
 
 def _update(values: np.ndarray, rates: np.ndarray, dt: float, active: np.ndarray) -> None:
     if values.flags.c_contiguous and rates.flags.c_contiguous and values.dtype == np.float64:
-        _axpy_active(_as_rows(values), _as_rows(rates), float(dt), active)
+        _axpy_active(as_rows(values), as_rows(rates), float(dt), active)
     else:
         values[active] += dt * rates[active]
 

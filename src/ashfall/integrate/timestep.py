@@ -8,16 +8,15 @@ from numba import njit, prange
 
 
 def hydro_timestep(h, signal_speed, accel, active, courant, force_factor) -> float:
-    """min over active particles of C_cour h / v_sig and C_force sqrt(h / |a|)."""
-    if not np.any(active):
+    """min over active particles of C_cour h / v_sig and C_force sqrt(h / |a|): the minimum
+    of :func:`hydro_timestep_particles`."""
+    idx = np.flatnonzero(active).astype(np.int64)
+    if idx.size == 0:
         return np.inf
-    h_act = h[active]
-    vsig = signal_speed[active]
-    with np.errstate(divide="ignore"):
-        dt_courant = np.min(np.where(vsig > 0, courant * h_act / vsig, np.inf))
-        amag = np.sqrt(np.sum(accel[active] ** 2, axis=1))
-        dt_force = np.min(np.where(amag > 0, force_factor * np.sqrt(h_act / amag), np.inf))
-    return float(min(dt_courant, dt_force))
+    dt = np.empty(h.shape[0])
+    which = np.empty(h.shape[0], dtype=np.int8)
+    hydro_timestep_particles(h, signal_speed, accel, idx, courant, force_factor, dt, which)
+    return float(dt[idx].min())
 
 
 #: Names of the criteria a particle's time step can come from, by the index that
