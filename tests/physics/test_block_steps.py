@@ -24,11 +24,12 @@ COLD = {"nx": 48, "pressure": 1e-7, "tmax": 0.05, "dtout": 0.05, "progress": Fal
 #: run, problems.md §H.4).
 RADIUS_TOL = 0.02
 #: Without the limiter the cold gas does not respond to the shock until its own next step:
-#: the shock radius is wrong by far more than the bar (measured -20% at 32^3).
+#: the shock radius is wrong by far more than the bar (problems.md §H.5: more than 10%;
+#: measured -41% at 48^3).
 UNLIMITED_MIN_ERROR = 0.1
-#: Fewer particle updates than global steps by at least this factor.
+#: Fewer particle updates than global steps by at least this factor (problems.md §H.5).
 MIN_UPDATE_RATIO = 5.0
-#: Total energy error at tmax with the limiter.
+#: Total energy error at tmax with the limiter (problems.md §H.5).
 ENERGY_TOL = 1e-3
 #: ashfall's own bar on what block steps add to the energy error of global steps at the same
 #: Courant number: |dE_individual - dE_global| (measured 3.4e-4 at 48^3).
