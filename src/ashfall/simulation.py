@@ -137,6 +137,9 @@ class Simulation:
             self._check_block_steps()
             shift = None if rp.limiter_factor == 0 else int(rp.limiter_factor).bit_length() - 1
             self.clock = BlockClock(self.state.n, rp.max_bins, shift)
+            # an inactive particle's row is empty on block steps, so no module can gather a
+            # particle's other-phase partners from their rows: every row is kept whole
+            self._own_phase_only = ()
         if restart is None:
             for module in self.modules:
                 module.initialise(self.state)
@@ -314,9 +317,10 @@ class Simulation:
             out.append((name, self.state.fields[name], rate))
         return out
 
-    def _start_steps(self, idx: np.ndarray, everyone: bool) -> None:
-        """Bins, limiter, wake-ups and opening kicks of the particles ``idx`` whose steps
-        start now (block steps)."""
+    def _start_steps(self, idx: np.ndarray, everyone: bool, split=None) -> None:
+        """Bins, limiter, wake-ups, the Strang-split modules' opening halves and the opening
+        kicks of the particles ``idx`` whose steps start now (block steps). ``split``: the
+        neighbours of the split updates (:meth:`_split_neighbours`), found when not given."""
         clock, state = self.clock, self.state
         n = state.n
         period = self.box.period_array()
@@ -373,6 +377,14 @@ class Simulation:
             )
             woken, old_end = woken[:count], old_end[:count]
         unit = clock.unit
+        if self._strang:
+            if split is None:
+                split = self._split_neighbours(idx)
+            # the first half of the split update of the steps that start now, before their
+            # opening kick as in the global step; each pair over the shorter of its two steps
+            half_length = 0.5 * unit * (clock.ti_end - clock.ti_begin).astype(np.float64)
+            for module in self._strang:
+                self._block_split(module, split, half_length, kicked=False)
         kicked = state.active_mask()
         _blocks.open_kick(
             clock.v_half, state.v, self.derivs.a, idx, clock.ti_begin, clock.ti_end, unit, kicked
@@ -401,6 +413,67 @@ class Simulation:
         if woken.shape[0]:
             clock.dt_step[woken] = unit * (clock.ti_end[woken] - clock.ti_begin[woken])
         self.woken = int(woken.shape[0])
+
+    def _split_neighbours(self, idx: np.ndarray):
+        """(stepping, partners, nbrs) for the split updates on block steps: the mask of the
+        particles ``idx`` whose steps end or start now, the indices of the others within reach
+        of one (their *partners*), and a neighbour list of the current state whose rows of both
+        are whole (the rows of every other particle empty)."""
+        state = self.state
+        n = state.n
+        stepping = np.zeros(n, dtype=np.bool_)
+        stepping[idx] = True
+        radius = self.kernel.radius * state.h * (1.0 + SKIN)
+        nbrs, tree = self.nbrs, self.block_tree
+        every = idx.shape[0] == n
+        if nbrs is None or tree is None or tree.n != n:
+            # after a restart or a reorder: a tree of the particles as they are now
+            tree = build_tree(state.x, self.ndim, self.box)
+            nbrs = None
+        if nbrs is None:
+            nbrs = find_neighbours(
+                tree,
+                state.x,
+                radius,
+                self.box,
+                symmetric=True,
+                phase=state.phase(),
+                active=None if every else stepping,
+            )
+        if every:
+            return stepping, np.zeros(0, dtype=np.int64), nbrs
+        reached = np.zeros(n, dtype=np.bool_)
+        _blocks.mark_rows(idx, nbrs.indptr, nbrs.indices, reached)
+        partners = np.flatnonzero(reached & ~stepping).astype(np.int64)
+        if partners.shape[0] == 0:
+            return stepping, partners, nbrs
+        touched = reached | stepping
+        nbrs = find_neighbours(
+            tree, state.x, radius, self.box, symmetric=True, phase=state.phase(), active=touched
+        )
+        return stepping, partners, nbrs
+
+    def _block_split(self, module, split, dt: np.ndarray, kicked: bool) -> None:
+        """One split update of ``module`` on block steps. The module changes the stepping
+        particles and may change their partners (the other member of a pair); a partner is in
+        the middle of its step, so what the update gives it goes into its half-step values too,
+        and its later predictions and closing kick carry it."""
+        stepping, partners, nbrs = split
+        clock, state = self.clock, self.state
+        tracked = [(clock.v_half, state.v)]
+        for name, values, _ in self._evolved_named():
+            half = clock.half.get(name)
+            if half is not None and half.shape == values.shape:
+                tracked.append((half, values))
+        before = [values[partners] for _, values in tracked]
+        keywords = {"stepping": stepping}
+        if getattr(module, "split_forcing", False):
+            keywords.update(accel=self.derivs.a, kicked=kicked)
+        module.implicit_update(state, nbrs, self.box, dt, **keywords)
+        for (half, values), old in zip(tracked, before, strict=True):
+            half[partners] += values[partners] - old
+        if partners.shape[0]:
+            self.check_finite(np.concatenate([np.flatnonzero(stepping), partners]))
 
     def _limiter_neighbours(self):
         """A neighbour list of the current state for the limiter, where the run holds none
@@ -493,6 +566,17 @@ class Simulation:
                 unit,
                 kicked,
             )
+        split = None
+        if self._implicit:
+            self.timings["integrate"] += _time.perf_counter() - t0
+            split = self._split_neighbours(active)
+            t0 = _time.perf_counter()
+            # the split updates after the last kick of the steps that end now: dt/2 (Strang)
+            # or dt, each pair over the shorter of its two steps (docs/timesteps.md)
+            length = unit * (clock.ti_end - clock.ti_begin).astype(np.float64)
+            for module in self._implicit:
+                scale = 0.5 if module in self._strang else 1.0
+                self._block_split(module, split, scale * length, kicked=True)
         self._particle_criteria(active)
         self.dt = t_next - self.time
         self.time = t_next
@@ -500,7 +584,7 @@ class Simulation:
         if ti_next == clock.ti_block:
             clock.in_block = False
         else:
-            self._start_steps(active, everyone=False)
+            self._start_steps(active, everyone=False, split=split)
         self.timings["integrate"] += _time.perf_counter() - t0
 
     # --- the step ------------------------------------------------------------------------

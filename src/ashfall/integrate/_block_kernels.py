@@ -235,3 +235,13 @@ def omega_rates(idx, omega, t, omega_eval, t_eval, omega_rate):
             omega_rate[a] = 0.0
         omega_eval[a] = omega[a]
         t_eval[a] = t
+
+
+@njit(cache=True)
+def mark_rows(idx, indptr, indices, reached):
+    """reached[b] = True for every neighbour b in the rows of the particles ``idx`` (serial:
+    rows share neighbours, and this is a few operations per pair of the stepping rows)."""
+    for j in range(idx.shape[0]):
+        a = idx[j]
+        for k in range(indptr[a], indptr[a + 1]):
+            reached[indices[k]] = True

@@ -72,7 +72,22 @@ class PhysicsModule:
         A module with ``operator_split = "strang"`` is called with dt/2 before the first kick
         and dt/2 after the last instead; one that also sets ``split_forcing`` is called with
         the keywords ``accel`` (the accelerations of that kick) and ``kicked`` (False before
-        the first kick, True after the last)."""
+        the first kick, True after the last).
+
+        On block steps (a module with ``block_steps``) the engine calls it where steps end
+        (after their closing kick: dt/2 or dt) and, Strang-split, where they start (before
+        their opening kick: dt/2), with the keyword ``stepping`` (bool, shape (n,): the
+        particles whose steps end or start now) and ``dt`` an array of shape (n,): for a
+        stepping particle the (half) length of the step that ends or starts, for every other
+        one the (half) length of the step it is in the middle of. A step's neighbours'
+        steps are nested in it or contain it (power-of-two bins on their own grids), so
+        treating each pair with at least one stepping member over min(dt_a, dt_b) covers the
+        pair's time exactly once: that is what the update must do, and it must leave a pair
+        of two non-stepping particles alone. ``nbrs`` has whole rows for the stepping
+        particles and for their *partners* (the particles in those rows), empty rows for the
+        others. A partner may be changed (the other half of a pair's exchange, which keeps
+        it conservative); the engine carries the change of its velocity and evolved scalars
+        into its half-step values. A per-particle term acts on the stepping particles only."""
 
     def timestep(self, state: ParticleState, derivs: Derivatives) -> float:
         """The largest stable time step this module allows."""
