@@ -232,9 +232,11 @@ def dust_rates_kernel(
 
 
 @njit(parallel=True, cache=True)
-def predict_delta_v_kernel(delta_v, source, stopping_time, dt, out):
-    """dv after dt with the source held: dv e^{-dt/t_s} + S t_s (1 - e^{-dt/t_s}) (eq. O10)."""
+def predict_delta_v_kernel(delta_v, source, stopping_time, steps, out):
+    """dv after dt with the source held: dv e^{-dt/t_s} + S t_s (1 - e^{-dt/t_s}) (eq. O10),
+    dt = steps[a] of each particle."""
     for a in prange(delta_v.shape[0]):
+        dt = steps[a]
         t_s = stopping_time[a]
         if not t_s < NO_DRAG:
             for i in range(3):
@@ -254,7 +256,7 @@ def predict_delta_v_kernel(delta_v, source, stopping_time, dt, out):
 
 @njit(parallel=True, cache=True)
 def relax_delta_v_kernel(
-    active, delta_v, source_old, source_new, stopping_time, eps, dt, delta_v_out, heat
+    active, delta_v, source_old, source_new, stopping_time, eps, steps, delta_v_out, heat
 ):
     """dv over one step by the second-order exponential integrator (ETD2; eq. O10).
 
@@ -265,8 +267,10 @@ def relax_delta_v_kernel(
     dv = t_s S_new for dt >> t_s, so the drag sets no time-step limit. ``heat`` is the drag
     heating of the gas over the step, (eps/t_s) int dv^2 dt per unit gas mass
     (eps dv^2/t_s; Laibe & Price 2014a), integrated along the relaxation towards t_s S_new.
+    dt = steps[a] is each particle's step; the particles without ``active`` keep dv.
     """
     for a in prange(delta_v.shape[0]):
+        dt = steps[a]
         if not active[a]:
             for i in range(3):
                 delta_v_out[a, i] = delta_v[a, i]
@@ -304,8 +308,9 @@ def relax_delta_v_kernel(
 
 
 @njit(parallel=True, cache=True)
-def correct_dust_fraction_kernel(active, m, eps_old, rate_old, rate_new, dt, eps_out, s_out):
-    """eps' = eps + (dt/2m)(m deps/dt|old + m deps/dt|new), then s' = s(eps') (eq. O11).
+def correct_dust_fraction_kernel(active, m, eps_old, rate_old, rate_new, steps, eps_out, s_out):
+    """eps' = eps + (dt/2m)(m deps/dt|old + m deps/dt|new), then s' = s(eps') (eq. O11), with
+    dt = steps[a] of each particle.
 
     The conservative corrector: the pair terms of m d(eps)/dt are antisymmetric, so Sum m eps
     is conserved to round-off. Returns the number of particles clipped at eps = 0 (where the
@@ -318,7 +323,7 @@ def correct_dust_fraction_kernel(active, m, eps_old, rate_old, rate_new, dt, eps
             eps_out[a] = eps_old[a]
             s_out[a] = s_from_dust_fraction(eps_old[a])
             continue
-        e = eps_old[a] + 0.5 * dt * (rate_old[a] + rate_new[a]) / m[a]
+        e = eps_old[a] + 0.5 * steps[a] * (rate_old[a] + rate_new[a]) / m[a]
         if e < 0.0:
             # a dust-free particle lands at -1e-20 or so by round-off: not worth counting
             if e < -CLIP_ROUND_OFF:

@@ -434,3 +434,236 @@ def gas_heating_kernel(
                     continue
                 heat += w * work[b] / rho_gas[b]
         du[a] = heat
+
+
+# --- block steps: the grain-gas pairs with a stepping member, each over its own step --------
+
+
+@njit(inline="always", cache=True)
+def _pair_included(a, b, stepping, dt):
+    """(included, dt_ab): a grain-gas pair is treated on block steps if one of its members
+    steps, over min(dt_a, dt_b) (docs/timesteps.md)."""
+    if not (stepping[a] or stepping[b]):
+        return False, 0.0
+    return True, min(dt[a], dt[b])
+
+
+@njit(inline="always", cache=True)
+def _grain_drag(a, dt, v, rho, rho_gas, v_gas, relative_acceleration, t_d, back_reaction):
+    """The drag impulse per unit mass of grain a over dt, beyond the free change Delta a dt:
+    dv_drag of :func:`grain_impulse_kernel` (eq. S7), zero for a grain without gas."""
+    if not t_d[a] < math.inf:
+        return 0.0, 0.0, 0.0
+    eps = _dust_to_gas(a, rho, rho_gas, back_reaction)
+    rate = (1.0 + eps) / t_d[a]
+    weight = relaxation_weight(dt, rate)
+    share = 1.0 / (1.0 + eps)
+    out_x = 0.0
+    out_y = 0.0
+    out_z = 0.0
+    for i in range(3):
+        da = relative_acceleration[a, i]
+        relax = (da - rate * (v[a, i] - v_gas[a, i])) * weight
+        drag = (relax - da * dt) * share
+        if i == 0:
+            out_x = drag
+        elif i == 1:
+            out_y = drag
+        else:
+            out_z = drag
+    return out_x, out_y, out_z
+
+
+@njit(parallel=True, cache=True)
+def block_grain_impulse_kernel(
+    phase,
+    active,
+    stepping,
+    dt,
+    x,
+    m,
+    h,
+    indptr,
+    indices,
+    period,
+    kid,
+    ndim,
+    v,
+    rho,
+    rho_gas,
+    v_gas,
+    relative_acceleration,
+    grain_stopping_time,
+    back_reaction,
+    dv_total,
+    dv_drag,
+):
+    """:func:`grain_impulse_kernel` on block steps: grain a's drag impulse split into the
+    shares m_b W(x_a - x_b, h_b)/rho_g(x_a) of its gas neighbours b (eq. S1; they sum to one),
+    each share that of the pair (a, b) over the pair's step min(dt_a, dt_b), for the pairs with
+    a stepping member only; the free change Delta a dt_a of a stepping grain is its own
+    (per-particle) term. With every particle stepping over one dt the shares add up to the
+    impulse of :func:`grain_impulse_kernel`."""
+    n = x.shape[0]
+    norm = NORMS[kid, ndim - 1]
+    radius = RADII[kid]
+    for a in prange(n):
+        tx = 0.0
+        ty = 0.0
+        tz = 0.0
+        if active[a] and phase[a] == DUST and rho_gas[a] > 0.0:
+            inv = 1.0 / rho_gas[a]
+            for k in range(indptr[a], indptr[a + 1]):
+                b = np.int64(indices[k])
+                included, dt_ab = _pair_included(a, b, stepping, dt)
+                if not included:
+                    continue
+                w = _gas_mass_weight(a, b, phase, m, x, h, period, kid, ndim, norm, radius)
+                if w == 0.0:
+                    continue
+                gx, gy, gz = _grain_drag(
+                    a,
+                    dt_ab,
+                    v,
+                    rho,
+                    rho_gas,
+                    v_gas,
+                    relative_acceleration,
+                    grain_stopping_time,
+                    back_reaction,
+                )
+                share = w * inv
+                tx += share * gx
+                ty += share * gy
+                tz += share * gz
+        dv_drag[a, 0] = tx
+        dv_drag[a, 1] = ty
+        dv_drag[a, 2] = tz
+        free = stepping[a] and active[a] and phase[a] == DUST
+        for i in range(3):
+            dv_total[a, i] = dv_drag[a, i]
+            if free:
+                dv_total[a, i] += relative_acceleration[a, i] * dt[a]
+
+
+@njit(parallel=True, cache=True)
+def block_gas_impulse_kernel(
+    phase,
+    active,
+    stepping,
+    dt,
+    x,
+    m,
+    h,
+    indptr,
+    indices,
+    period,
+    kid,
+    ndim,
+    v,
+    rho,
+    rho_gas,
+    v_gas,
+    relative_acceleration,
+    grain_stopping_time,
+    back_reaction,
+    v_new,
+    du,
+):
+    """The back-reaction on block steps (eqs. S5, S6): gas b takes, of each pair (a, b) with
+    a stepping member, the opposite of grain a's share (:func:`block_grain_impulse_kernel`,
+    the same share recomputed here bit for bit), dv_b = -m_a W_ab dv_ab/rho_g(x_a), so that
+    momentum is conserved to round-off; and the pair's heat,
+    du_b = -(m_a W_ab/rho_g(x_a)) dv_ab . (vbar_a - vbar_b), vbar = (v + v')/2 with the
+    velocities ``v_new`` after the update, which is the kinetic energy that the pair's
+    impulses remove (m (v'^2 - v^2)/2 = m (v' - v) . vbar), so that kinetic plus thermal
+    energy is conserved to round-off too (up to the work of the free part, as on global
+    steps). ``v_new`` holds the grains' new velocities and the gas's old ones on entry; the
+    gas rows of ``v_new`` are written here (gas reads only grains' rows, race-free)."""
+    n = x.shape[0]
+    norm = NORMS[kid, ndim - 1]
+    radius = RADII[kid]
+    for a in prange(n):
+        heat = 0.0
+        if active[a] and phase[a] == GAS:
+            # two passes: the impulses first (the heat needs the gas's new velocity)
+            dvx = 0.0
+            dvy = 0.0
+            dvz = 0.0
+            for k in range(indptr[a], indptr[a + 1]):
+                b = np.int64(indices[k])
+                included, dt_ab = _pair_included(a, b, stepping, dt)
+                if not included:
+                    continue
+                w = _grain_weight(a, b, phase, rho_gas, x, h, period, kid, ndim, norm, radius)
+                if w == 0.0:
+                    continue
+                gx, gy, gz = _grain_drag(
+                    b,
+                    dt_ab,
+                    v,
+                    rho,
+                    rho_gas,
+                    v_gas,
+                    relative_acceleration,
+                    grain_stopping_time,
+                    back_reaction,
+                )
+                f = m[b] * w / rho_gas[b]
+                dvx -= f * gx
+                dvy -= f * gy
+                dvz -= f * gz
+            nx = v[a, 0] + dvx
+            ny = v[a, 1] + dvy
+            nz = v[a, 2] + dvz
+            for k in range(indptr[a], indptr[a + 1]):
+                b = np.int64(indices[k])
+                included, dt_ab = _pair_included(a, b, stepping, dt)
+                if not included:
+                    continue
+                w = _grain_weight(a, b, phase, rho_gas, x, h, period, kid, ndim, norm, radius)
+                if w == 0.0:
+                    continue
+                gx, gy, gz = _grain_drag(
+                    b,
+                    dt_ab,
+                    v,
+                    rho,
+                    rho_gas,
+                    v_gas,
+                    relative_acceleration,
+                    grain_stopping_time,
+                    back_reaction,
+                )
+                f = m[b] * w / rho_gas[b]
+                heat -= f * (
+                    gx * 0.5 * (v[b, 0] + v_new[b, 0] - v[a, 0] - nx)
+                    + gy * 0.5 * (v[b, 1] + v_new[b, 1] - v[a, 1] - ny)
+                    + gz * 0.5 * (v[b, 2] + v_new[b, 2] - v[a, 2] - nz)
+                )
+            v_new[a, 0] = nx
+            v_new[a, 1] = ny
+            v_new[a, 2] = nz
+        du[a] = heat
+
+
+@njit(parallel=True, cache=True)
+def gas_drag_time_kernel(
+    phase, rows, x, m, h, indptr, indices, period, kid, ndim, rho_gas, grain_stopping_time, out
+):
+    """The shortest t_d of the grains within each gas particle's kernel (the rows ``rows``
+    only): the explicit back-reaction's time-step criterion of the gas on block steps."""
+    n = x.shape[0]
+    norm = NORMS[kid, ndim - 1]
+    radius = RADII[kid]
+    for a in prange(n):
+        if not rows[a] or phase[a] != GAS:
+            continue
+        shortest = math.inf
+        for k in range(indptr[a], indptr[a + 1]):
+            b = np.int64(indices[k])
+            w = _grain_weight(a, b, phase, rho_gas, x, h, period, kid, ndim, norm, radius)
+            if w == 0.0:
+                continue
+            shortest = min(shortest, grain_stopping_time[b])
+        out[a] = shortest

@@ -503,6 +503,7 @@ def drag_rates_kernel(
     reconstruct,
     pair,
     kernel_sum,
+    rows,
     accel,
     dudt,
     relaxation_rate,
@@ -522,6 +523,9 @@ def drag_rates_kernel(
 
     ``relaxation_rate`` Lambda_a = sum_b w_ab (eq. T7; ~ K/rho_a in a uniform mixture) is the
     rate at which the particle's velocity relaxes towards the other phase.
+
+    Only the rows with ``rows[a]`` are summed (block steps: the active particles; the others
+    get zeros and are not read).
     """
     inputs, period, kid, ndim, c_d, d0, d1, d2, d3, d4, d5 = pair
     for a in prange(phase.shape[0]):
@@ -533,7 +537,7 @@ def drag_rates_kernel(
         rate = 0.0
         ts_min = math.inf
         phase_a = phase[a]
-        if phase_a == GAS or phase_a == DUST:
+        if rows[a] and (phase_a == GAS or phase_a == DUST):
             for k in range(pair_start[a], pair_end[a]):
                 b = pair_indices[k]
                 rx, ry, rz, proj, proj_star, t_s, w, _ = _drag_pair(
@@ -567,6 +571,7 @@ def relaxation_rate_kernel(
     reconstruct,
     pair,
     kernel_sum,
+    rows,
     relaxation_rate,
     stopping_time,
 ):
@@ -574,7 +579,8 @@ def relaxation_rate_kernel(
     stopping time, the ``relaxation_rate`` and ``stopping_time`` of :func:`drag_rates_kernel`
     alone (bit for bit): what the implicit update needs before its velocities. The weights do
     not depend on the reconstruction (``strain``, ``reconstruct``, taken for the common argument
-    list, are not read), so this pass skips the slopes and the accelerations.
+    list, are not read), so this pass skips the slopes and the accelerations. Only the rows
+    with ``rows[a]`` are summed (the others get 0 and inf).
     """
     inputs, period, kid, ndim, c_d, d0, d1, d2, d3, d4, d5 = pair
     for a in prange(phase.shape[0]):
@@ -582,7 +588,7 @@ def relaxation_rate_kernel(
         rate = 0.0
         ts_min = math.inf
         phase_a = phase[a]
-        if phase_a == GAS or phase_a == DUST:
+        if rows[a] and (phase_a == GAS or phase_a == DUST):
             for k in range(pair_start[a], pair_end[a]):
                 b = pair_indices[k]
                 _, _, _, _, _, t_s, w, _ = _drag_pair(
@@ -607,10 +613,27 @@ def _forcing(accel, a, b, rx, ry, rz):
     )
 
 
+@njit(inline="always", cache=True)
+def _pair_step(a, b, dt, relaxation_rate, relaxed):
+    """The step of the pair (a, b), min(dt_a, dt_b), and the two particles' relaxed fractions
+    1 - exp(-Lambda dt) over it (block steps: a pair is treated over the shorter of its two
+    steps, docs/timesteps.md). ``relaxed`` holds them over each particle's own step; the
+    longer-stepped member's is recomputed over the pair's step, the same expression in both
+    rows of the pair, so that the pair's weight stays symmetric bit for bit."""
+    dt_a = dt[a]
+    dt_b = dt[b]
+    if dt_a == dt_b:
+        return dt_a, relaxed[a], relaxed[b]
+    if dt_a < dt_b:
+        return dt_a, relaxed[a], -math.expm1(-relaxation_rate[b] * dt_a)
+    return dt_b, -math.expm1(-relaxation_rate[a] * dt_b), relaxed[b]
+
+
 @njit(parallel=True, cache=True, fastmath={"contract"})
 def implicit_velocity_kernel(
     phase,
     active,
+    stepping,
     pair_start,
     pair_end,
     pair_indices,
@@ -635,6 +658,11 @@ def implicit_velocity_kernel(
     dt -> 0 (the explicit drag) and E <= 1/(Lambda_a + Lambda_b) always, which keeps the
     update dissipative for any dt (docs/dust.md, "Implicit drag"). In a uniform mixture it is
     the exact solution dv -> dv exp(-dt/t_s). Inactive (boundary) particles keep v.
+
+    ``dt`` holds each particle's step and a pair is treated over min(dt_a, dt_b)
+    (:func:`_pair_step`), if one of its members is ``stepping`` (block steps: the pairs of the
+    particles whose steps end or start now; on global steps every particle steps, over one
+    dt).
     ``relaxed`` = 1 - exp(-Lambda dt) of every particle gives E_ab without an exponential per
     pair (:func:`~ashfall.physics.dust.formulas.pair_relaxation_weight`).
 
@@ -657,6 +685,8 @@ def implicit_velocity_kernel(
             rate_a = relaxation_rate[a]
             for k in range(pair_start[a], pair_end[a]):
                 b = pair_indices[k]
+                if not (stepping[a] or stepping[b]):
+                    continue
                 rx, ry, rz, proj, proj_star, _, w, _ = _drag_pair(
                     a, b, phase, strain, reconstruct, inputs, period, consts
                 )
@@ -664,11 +694,12 @@ def implicit_velocity_kernel(
                     continue
                 w *= _correction(kernel_sum, a, b)
                 rate_ab = rate_a + relaxation_rate[b]
+                dt_ab, relaxed_a, relaxed_b = _pair_step(a, b, dt, relaxation_rate, relaxed)
                 e_ab = pair_relaxation_weight(
-                    dt, rate_a, relaxation_rate[b], relaxed[a], relaxed[b]
+                    dt_ab, rate_a, relaxation_rate[b], relaxed_a, relaxed_b
                 )
                 forcing = _forcing(accel, a, b, rx, ry, rz)
-                g_ab = pair_forcing_weight(dt, rate_ab, e_ab) - kicked * dt * e_ab
+                g_ab = pair_forcing_weight(dt_ab, rate_ab, e_ab) - kicked * dt_ab * e_ab
                 f = ndim * w * (e_ab * proj_star + g_ab * forcing)
                 vx -= f * rx
                 vy -= f * ry
@@ -682,6 +713,7 @@ def implicit_velocity_kernel(
 def implicit_heating_kernel(
     phase,
     active,
+    stepping,
     pair_start,
     pair_end,
     pair_indices,
@@ -704,7 +736,8 @@ def implicit_heating_kernel(
     vbar = (v + v')/2 (exact: m (v'^2 - v^2)/2 = m (v' - v) . vbar); gas a receives
     du_a = nu sum_j w_aj E_aj (v_aj . r_hat)(vbar_aj . r_hat), so that kinetic plus thermal
     energy is conserved to round-off when every particle is active; with the forcing of eq.
-    T8b, E_aj v_aj . r_hat is E_aj u + G_aj q as there (eq. T9).
+    T8b, E_aj v_aj . r_hat is E_aj u + G_aj q as there (eq. T9). The pairs and their steps
+    are those of :func:`implicit_velocity_kernel` (``stepping``, ``dt``).
     """
     inputs, period, kid, ndim, c_d, d0, d1, d2, d3, d4, d5 = pair
     for a in prange(phase.shape[0]):
@@ -714,6 +747,8 @@ def implicit_heating_kernel(
             rate_a = relaxation_rate[a]
             for k in range(pair_start[a], pair_end[a]):
                 b = pair_indices[k]
+                if not (stepping[a] or stepping[b]):
+                    continue
                 rx, ry, rz, proj, proj_star, _, w, _ = _drag_pair(
                     a, b, phase, strain, reconstruct, inputs, period, consts
                 )
@@ -726,10 +761,11 @@ def implicit_heating_kernel(
                     + (inputs[a, IN_V + 2] + v_new[a, 2] - inputs[b, IN_V + 2] - v_new[b, 2]) * rz
                 )
                 rate_ab = rate_a + relaxation_rate[b]
+                dt_ab, relaxed_a, relaxed_b = _pair_step(a, b, dt, relaxation_rate, relaxed)
                 e_ab = pair_relaxation_weight(
-                    dt, rate_a, relaxation_rate[b], relaxed[a], relaxed[b]
+                    dt_ab, rate_a, relaxation_rate[b], relaxed_a, relaxed_b
                 )
                 forcing = _forcing(accel, a, b, rx, ry, rz)
-                g_ab = pair_forcing_weight(dt, rate_ab, e_ab) - kicked * dt * e_ab
+                g_ab = pair_forcing_weight(dt_ab, rate_ab, e_ab) - kicked * dt_ab * e_ab
                 heat += ndim * w * (e_ab * proj_star + g_ab * forcing) * mean_proj
         du[a] = heat

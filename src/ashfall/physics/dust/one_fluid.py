@@ -118,6 +118,11 @@ DV_SOURCE_OLD = FieldSpec(
     _OWNER,
     "grad P_g/rho_g one evaluation before",
 )
+#: block steps only (added by the first split update on them): each particle's last step,
+#: over which its dv is predicted to the time of an evaluation (the global step's dt hint)
+STEP_LENGTH = FieldSpec(
+    "dust_step_length", 1, {"t": 1}, _OWNER, "Length of the particle's last step (block steps)"
+)
 
 
 @dataclass(frozen=True)
@@ -205,10 +210,39 @@ class OneFluidDust(DustScheme):
     rates and dv sources of the last two evaluations) that the end-of-step update needs.
     Rescales hydro's pressure (and, for the TVA, sound speed) and du/dt: see the module
     docstring.
+
+    Block steps (``run.timestepping = "individual"``; docs/timesteps.md): ``prepare`` (the
+    mixture's P_g, c_s and t_s) runs for every particle, at its predicted s; the sums write
+    the active particles' rows only (the rates of ds/dt, du/dt and a, the dust mass rates and
+    dv sources), reading the neighbours' predicted s and u and their dv predicted over their
+    own last step (``dust_step_length``, a field the first update on block steps adds); an
+    inactive particle keeps its rates. The split update is per particle: the eps corrector
+    and the ETD2 update of dv of the particles whose steps end, each over its own step; no
+    partner is touched. Sum m eps is then conserved to round-off only with one bin: the
+    corrector pairs the rates of a particle's own two evaluations, and a pair's two rates
+    are equal and opposite only where both members were evaluated together. Criterion: the
+    drift limit (full scheme) or PL15's diffusion limit (TVA) per particle. What it reads
+    from the neighbours (``halo_fields``): position, mass, density, smoothing length, omega,
+    internal energy, pressure, s, eps, dv (and its source and t_s, for the prediction).
     """
 
     Params = OneFluidDustParams
     requires = ("hydro",)
+    block_steps = True
+    halo_fields = (
+        "position",
+        "mass",
+        "density",
+        "smoothing_length",
+        "omega",
+        "internal_energy",
+        "pressure",
+        "dust_fraction_s",
+        "dust_velocity_difference",
+        "delta_v_source",
+        "stopping_time",
+        "dust_step_length",
+    )
     # the mixture's sums walk the gas rows whole (phase tests select)
     active_other_phase_rows = (0,)
 
@@ -372,7 +406,18 @@ class OneFluidDust(DustScheme):
     def compute_derivatives(self, state, nbrs, box, derivs):
         if not self.params.active:
             return
+        n = state.n
         gas = state.phase() == 0
+        # the rows written: every particle on global steps, the active ones on block steps
+        # (the sums below run over every row, and an inactive particle's row is empty there)
+        rows = slice(None)
+        hint = np.full(n, self._dt_hint)
+        if derivs.active is not None and derivs.active.shape[0] < n:
+            rows = derivs.active
+            mask = np.zeros(n, dtype=np.bool_)
+            mask[rows] = True
+            gas = gas & mask
+            hint = state[STEP_LENGTH.name] if STEP_LENGTH.name in state.fields else np.zeros(n)
         eps = _eps_of_s(state["dust_fraction_s"])
         one_minus = np.where(gas, 1.0 - eps, 1.0)
         # hydro's du/dt is per unit mixture mass; the gas holds all of it (eq. O5)
@@ -386,14 +431,15 @@ class OneFluidDust(DustScheme):
             source = -derivs.a / one_minus[:, None]
         hydro_accel = None if self.tva else derivs.a.copy()
         delta_v = None
-        if not self.tva and self._dt_hint > 0.0:
-            # dv predicted to the time of this evaluation, so that the flux is centred
+        if not self.tva and hint.max(initial=0.0) > 0.0:
+            # dv predicted to the time of this evaluation, so that the flux is centred (block
+            # steps: each particle's dv over its own last step)
             delta_v = np.empty_like(state["dust_velocity_difference"])
             _kernels.predict_delta_v_kernel(
                 state["dust_velocity_difference"],
                 state["delta_v_source"],
                 state["stopping_time"],
-                self._dt_hint,
+                np.ascontiguousarray(hint),
                 delta_v,
             )
         ds_dt, dust_mass_rate, grad_p, pressure_accel, dudt_dust = self.dust_rates(
@@ -427,24 +473,24 @@ class OneFluidDust(DustScheme):
             w = eps[:, None] * (state["dust_velocity_difference"] if delta_v is None else delta_v)
             dudt_dust += np.einsum("ij,ij->i", w, viscous) / one_minus
         if self.params.freeze_gas:
-            derivs.a[:] = 0.0
-            derivs.dudt[:] = 0.0
+            derivs.a[rows] = 0.0
+            derivs.dudt[rows] = 0.0
         else:
             derivs.dudt[gas] += dudt_dust[gas]
-        state["dust_mass_rate_previous"][:] = state["dust_mass_rate"]
-        state["dust_mass_rate"][:] = dust_mass_rate
-        derivs.rate("dust_fraction_s", (state.n,))[:] += ds_dt
+        state["dust_mass_rate_previous"][rows] = state["dust_mass_rate"][rows]
+        state["dust_mass_rate"][rows] = dust_mass_rate[rows]
+        derivs.rate("dust_fraction_s", (state.n,))[rows] += ds_dt[rows]
         if source is None:
             # TVA: dv = t_s grad P_g / rho_g (Price & Laibe 2015)
             rho_gas = one_minus * np.where(state.rho > 0.0, state.rho, 1.0)
             source = grad_p / rho_gas[:, None]
-        state["delta_v_source_previous"][:] = state["delta_v_source"]
-        state["delta_v_source"][:] = source
+        state["delta_v_source_previous"][rows] = state["delta_v_source"][rows]
+        state["delta_v_source"][rows] = source[rows]
         if self.tva:
             t_s = state["stopping_time"]
-            state["dust_velocity_difference"][:] = np.where(
+            state["dust_velocity_difference"][rows] = np.where(
                 (t_s < NO_DRAG)[:, None], t_s[:, None] * source, 0.0
-            )
+            )[rows]
 
     def timestep(self, state, derivs):
         if not self.params.active:
@@ -452,26 +498,52 @@ class OneFluidDust(DustScheme):
         active = state.active_mask() & (state.phase() == 0)
         if not active.any():
             return math.inf
-        h = state.h[active]
-        eps = state["dust_fraction"][active]
+        return float(self._limits(state, np.flatnonzero(active)).min())
+
+    def _limits(self, state, idx):
+        """The criterion of the particles ``idx``: PL15's diffusion limit
+        ``diffusion_factor`` h^2/(eps t_s c_s^2) (TVA) or the drift limit ``drift_factor``
+        h/|dv| (full scheme)."""
+        h = state.h[idx]
+        eps = state["dust_fraction"][idx]
         if self.tva:
-            t_s = state["stopping_time"][active]
-            cs = state["sound_speed"][active] / np.sqrt(1.0 - eps)
+            t_s = state["stopping_time"][idx]
+            cs = state["sound_speed"][idx] / np.sqrt(1.0 - eps)
             diffusivity = eps * np.where(t_s < NO_DRAG, t_s, 0.0) * cs * cs
             with np.errstate(divide="ignore"):
                 dt = np.where(diffusivity > 0.0, h * h / diffusivity, np.inf)
-            return float(self.params.diffusion_factor * dt.min())
-        speed = np.sqrt(np.sum(state["dust_velocity_difference"][active] ** 2, axis=1))
+            return self.params.diffusion_factor * dt
+        speed = np.sqrt(np.sum(state["dust_velocity_difference"][idx] ** 2, axis=1))
         with np.errstate(divide="ignore"):
             dt = np.where(speed > 0.0, h / speed, np.inf)
-        return float(self.params.drift_factor * dt.min())
+        return self.params.drift_factor * dt
 
-    def implicit_update(self, state, nbrs, box, dt):
+    def timestep_particles(self, state, derivs, idx):
+        """:meth:`timestep`'s criterion per particle (gas that moves; none for the others)."""
+        limit = np.full(idx.shape[0], np.inf)
+        if not self.params.active:
+            return limit
+        moving = (state.active_mask() & (state.phase() == 0))[idx]
+        limit[moving] = self._limits(state, idx[moving])
+        return limit
+
+    def implicit_update(self, state, nbrs, box, dt, stepping=None):
         """End of a step: conservative eps corrector (eq. O11) and, in the full scheme, the
-        exponential (ETD2) update of v_d - v_g with its drag heating (eq. O10)."""
-        if not self.params.active or dt <= 0.0:
+        exponential (ETD2) update of v_d - v_g with its drag heating (eq. O10). Per particle
+        only; on block steps (``stepping``, ``dt`` per particle) of the stepping particles,
+        each over its own step."""
+        if not self.params.active:
             return
         active = state.active_mask() & (state.phase() == 0)
+        if stepping is not None:
+            self._block_update(state, np.ascontiguousarray(dt, dtype=float), active & stepping)
+            if STEP_LENGTH.name not in state.fields:
+                state.add_field(STEP_LENGTH, 0.0)
+            state[STEP_LENGTH.name][stepping] = dt[stepping]
+            return
+        if dt <= 0.0:
+            return
+        steps = np.full(state.n, float(dt))
         eps_new = np.empty(state.n)
         s_new = np.empty(state.n)
         clipped = _kernels.correct_dust_fraction_kernel(
@@ -480,7 +552,7 @@ class OneFluidDust(DustScheme):
             state["dust_fraction"],
             state["dust_mass_rate_previous"],
             state["dust_mass_rate"],
-            float(dt),
+            steps,
             eps_new,
             s_new,
         )
@@ -496,7 +568,7 @@ class OneFluidDust(DustScheme):
                 state["delta_v_source"],
                 state["stopping_time"],
                 eps_mid,
-                float(dt),
+                steps,
                 delta_v,
                 heat,
             )
@@ -509,6 +581,49 @@ class OneFluidDust(DustScheme):
         self.clipped_total += int(clipped)
         self.last_update = OneFluidReport(
             float(dt), int(clipped), float(np.sum(state.m * eps_new)), self.clipped_total
+        )
+
+    def _block_update(self, state, steps, selected):
+        """:meth:`implicit_update` on block steps, for the particles ``selected`` (moving gas
+        whose step ends now), each over its own step; the others are left alone (their eps,
+        s and dv are those of their step's start, s predicted by the engine)."""
+        n = state.n
+        eps_new, s_new = np.empty(n), np.empty(n)
+        clipped = _kernels.correct_dust_fraction_kernel(
+            selected,
+            state.m,
+            state["dust_fraction"],
+            state["dust_mass_rate_previous"],
+            state["dust_mass_rate"],
+            steps,
+            eps_new,
+            s_new,
+        )
+        if not self.tva:
+            delta_v = np.empty_like(state["dust_velocity_difference"])
+            heat = np.empty(n)
+            _kernels.relax_delta_v_kernel(
+                selected,
+                state["dust_velocity_difference"],
+                state["delta_v_source_previous"],
+                state["delta_v_source"],
+                state["stopping_time"],
+                _eps_of_s(state["dust_fraction_s"]),
+                steps,
+                delta_v,
+                heat,
+            )
+            state["dust_velocity_difference"][selected] = delta_v[selected]
+            if not self.params.freeze_gas:
+                state.u[selected] += heat[selected]
+        state["dust_fraction"][selected] = eps_new[selected]
+        state["dust_fraction_s"][selected] = s_new[selected]
+        self.clipped_total += int(clipped)
+        self.last_update = OneFluidReport(
+            float(steps[selected].max()) if selected.any() else 0.0,
+            int(clipped),
+            float(np.sum(state.m * state["dust_fraction"])),
+            self.clipped_total,
         )
 
     def energies(self, state):

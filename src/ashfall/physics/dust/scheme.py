@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import numpy as np
+
+from ashfall.integrate import _block_kernels
 from ashfall.physics.base import PhysicsModule
 
 
@@ -18,6 +21,32 @@ class DustScheme(PhysicsModule):
     def other_phase_rows(self):
         """None of the rows while switched off, else ``active_other_phase_rows``."""
         return self.active_other_phase_rows if self.params.active else ()
+
+    def rows_with_neighbours(self, state, nbrs, box, rows: np.ndarray):
+        """A neighbour list of the current state whose rows are whole for the particles of the
+        mask ``rows`` (whose rows in ``nbrs`` are) and for every particle in those rows: on
+        block steps the rows of the active (or stepping) particles' neighbours are empty, and
+        the drag of a pair reads quantities that each member sums over its own row (the
+        kernel sum S_b of eq. T3, the velocity gradient of the reconstruction, the gas
+        interpolated at a grain). ``nbrs`` itself where it already holds them."""
+        from ashfall.neighbours import SKIN, build_tree, find_neighbours
+
+        reached = rows.copy()
+        _block_kernels.mark_rows(
+            np.flatnonzero(rows).astype(np.int64), nbrs.indptr, nbrs.indices, reached
+        )
+        if np.all(nbrs.indptr[1:][reached] > nbrs.indptr[:-1][reached]):
+            return nbrs
+        tree = build_tree(state.x, self.ndim, box)
+        return find_neighbours(
+            tree,
+            state.x,
+            self.kernel.radius * state.h * (1.0 + SKIN),
+            box,
+            symmetric=True,
+            phase=state.phase(),
+            active=reached,
+        )
 
     def scheme_name(self) -> str:
         """The "Dust scheme" attribute."""

@@ -137,6 +137,27 @@ class SuperparticleDust(DustScheme):
     Owns ``grain_size``, ``grain_stopping_time``, ``gas_density_at_grain`` and
     ``grain_relative_acceleration``. Requires hydro.
 
+    Block steps (``run.timestepping = "individual"``; docs/timesteps.md): the gas is
+    interpolated at the active grains from their neighbours' predicted state;
+    ``compute_derivatives`` writes the active particles' rows only (with the explicit drag, a
+    gas row's back-reaction reads the gas interpolated at its grains, summed over the grains'
+    own rows); an inactive particle keeps the rates (and, exponential, the Delta a) of its
+    step's start. Criterion: explicit, ``drag_factor`` t_d per grain and, with the
+    back-reaction, ``drag_factor`` times the shortest t_d of the grains in each gas particle's
+    kernel; exponential, none. The exponential update splits each grain's impulse of eq. S7
+    into the shares m_b W_ab/rho_g(x_a) of its gas neighbours b (which sum to one, eq. S1)
+    and treats the pairs with at least one stepping member, each over min(dt_a, dt_b): a
+    stepping grain is solved against all its gas, a non-stepping grain (a partner of stepping
+    gas) takes the shares of its stepping gas only, and with the back-reaction each gas
+    particle takes the opposite of every share it is in and the pair's heat
+    (m_a W_ab/rho_g(x_a)) dv_ab . (vbar_b - vbar_a), so momentum is conserved to round-off
+    and kinetic plus thermal energy too (up to the work of the free part Delta a dt, as on
+    global steps); the free part is the stepping grains' own term; pairs of two
+    non-stepping particles are left alone. What it reads from the neighbours
+    (``halo_fields``): position, velocity, mass, density, smoothing length, sound speed,
+    pressure and acceleration of the gas; with the back-reaction, the grains' velocity and
+    Delta a and the gas interpolated at them (summed over the grains' own rows).
+
     Parameters
     ----------
     params : SuperparticleDustParams
@@ -147,6 +168,18 @@ class SuperparticleDust(DustScheme):
 
     Params = SuperparticleDustParams
     requires = ("hydro",)
+    block_steps = True
+    halo_fields = (
+        "position",
+        "velocity",
+        "mass",
+        "density",
+        "smoothing_length",
+        "sound_speed",
+        "pressure",
+        "acceleration",
+        "grain_relative_acceleration",
+    )
     #: the simulation calls implicit_update with dt/2 before the first kick and after the last
     operator_split = "strang"
 
@@ -159,6 +192,9 @@ class SuperparticleDust(DustScheme):
             raise ValueError("dust_superparticles needs grain_size > 0 with a physical drag law")
         self.exponential = params.integrator == "exponential"
         self.last_update: DragUpdateReport | None = None
+        # block steps, explicit drag with back-reaction: the gas's criterion of the last
+        # evaluation of each gas particle (:meth:`_gas_drag_time`)
+        self._gas_time: np.ndarray | None = None
 
     # --- fields -----------------------------------------------------------------------------
     def fields(self):
@@ -229,9 +265,14 @@ class SuperparticleDust(DustScheme):
         )
         return out
 
-    def _store(self, state, rho_gas, t_d):
-        state["gas_density_at_grain"][:] = rho_gas
-        state["grain_stopping_time"][:] = np.minimum(t_d, NO_DRAG)
+    def _store(self, state, rho_gas, t_d, rows=None):
+        """The outputs, of the particles of the mask ``rows`` (every one by default)."""
+        if rows is None:
+            state["gas_density_at_grain"][:] = rho_gas
+            state["grain_stopping_time"][:] = np.minimum(t_d, NO_DRAG)
+        else:
+            state["gas_density_at_grain"][rows] = rho_gas[rows]
+            state["grain_stopping_time"][rows] = np.minimum(t_d[rows], NO_DRAG)
 
     def _geometry(self, state, nbrs, box):
         return (
@@ -246,8 +287,10 @@ class SuperparticleDust(DustScheme):
         )
 
     # --- derivatives --------------------------------------------------------------------------
-    def drag_rates(self, state, nbrs, box):
-        """The explicit drag terms at the current state (eqs. S3, S5, S6).
+    def drag_rates(self, state, nbrs, box, rows=None):
+        """The explicit drag terms at the current state (eqs. S3, S5, S6), of the particles of
+        the mask ``rows`` (every one by default; block steps: the active ones, ``nbrs``
+        holding their neighbours' rows too, :meth:`rows_with_neighbours`).
 
         Returns
         -------
@@ -258,12 +301,14 @@ class SuperparticleDust(DustScheme):
         """
         rho_gas, v_gas, cs, gamma, _ = self.gas_at_grains(state, nbrs, box)
         t_d = self.stopping_times(state, rho_gas, v_gas, cs, gamma)
-        self._store(state, rho_gas, t_d)
+        self._store(state, rho_gas, t_d, rows)
         accel = np.empty((state.n, 3))
         dudt = np.empty(state.n)
+        if rows is not None:
+            self._gas_drag_time(state, nbrs, box, rows, rho_gas, np.minimum(t_d, NO_DRAG))
         _kernels.explicit_rates_kernel(
             state.phase(),
-            state.active_mask(),
+            state.active_mask() if rows is None else state.active_mask() & rows,
             *self._geometry(state, nbrs, box),
             state.v,
             state.rho,
@@ -279,21 +324,64 @@ class SuperparticleDust(DustScheme):
     def compute_derivatives(self, state, nbrs, box, derivs):
         if not self.params.active:
             return
+        active = derivs.active
+        rows = None
+        if active is not None and active.shape[0] < state.n:
+            # block steps: the active particles' rows only, the others keep their rates
+            rows = np.zeros(state.n, dtype=np.bool_)
+            rows[active] = True
         if not self.exponential:
-            accel, dudt = self.drag_rates(state, nbrs, box)
-            derivs.a += accel
-            derivs.dudt += dudt
+            if rows is None:
+                accel, dudt = self.drag_rates(state, nbrs, box)
+                derivs.a += accel
+                derivs.dudt += dudt
+                return
+            # a gas row's back-reaction reads the gas interpolated at its grains, which the
+            # grains sum over their own rows
+            whole = self.rows_with_neighbours(state, nbrs, box, rows)
+            accel, dudt = self.drag_rates(state, whole, box, rows)
+            derivs.a[active] += accel[active]
+            derivs.dudt[active] += dudt[active]
             return
         rho_gas, v_gas, cs, gamma, a_gas = self.gas_at_grains(state, nbrs, box, derivs.a)
         t_d = self.stopping_times(state, rho_gas, v_gas, cs, gamma)
-        self._store(state, rho_gas, t_d)
+        self._store(state, rho_gas, t_d, rows)
         # the grains are kicked with the gas's acceleration at their position; the rest,
         # Delta a, enters the exact drag update (eq. S7)
         coupled = (state.ptype == PARTICLE_TYPES["dust"]) & (t_d < math.inf)
         relative = state["grain_relative_acceleration"]
-        relative[:] = 0.0
+        if rows is None:
+            relative[:] = 0.0
+        else:
+            relative[rows] = 0.0
+            coupled &= rows
         relative[coupled] = derivs.a[coupled] - a_gas[coupled]
         derivs.a[coupled] = a_gas[coupled]
+
+    def _gas_drag_time(self, state, nbrs, box, rows, rho_gas, t_d):
+        """Keep, for the gas of ``rows``, the shortest t_d of the grains in its kernel: its
+        criterion with the explicit back-reaction on block steps (:meth:`timestep_particles`
+        reads it right after the evaluation that wrote it)."""
+        if self._gas_time is None or self._gas_time.shape[0] != state.n:
+            self._gas_time = np.full(state.n, np.inf)
+        _kernels.gas_drag_time_kernel(
+            state.phase(), rows, *self._geometry(state, nbrs, box), rho_gas, t_d, self._gas_time
+        )
+
+    def timestep_particles(self, state, derivs, idx):
+        """dt <= ``drag_factor`` t_d of each grain with the explicit drag, and of each gas
+        particle the shortest t_d of the grains in its kernel with the back-reaction; no limit
+        with the exponential update."""
+        limit = np.full(idx.shape[0], np.inf)
+        if not self.params.active or self.exponential:
+            return limit
+        dust = (state.ptype[idx] == PARTICLE_TYPES["dust"]) & state.active_mask()[idx]
+        limit[dust] = self.params.drag_factor * state["grain_stopping_time"][idx[dust]]
+        if self.params.back_reaction and self._gas_time is not None:
+            gas = state.phase()[idx] == _kernels.GAS
+            gas &= state.active_mask()[idx]
+            limit[gas] = self.params.drag_factor * self._gas_time[idx[gas]]
+        return limit
 
     def timestep(self, state, derivs):
         if not self.params.active or self.exponential:
@@ -314,14 +402,21 @@ class SuperparticleDust(DustScheme):
             tree, state.x, self.kernel.radius * state.h * (1.0 + SKIN), box, symmetric=True
         )
 
-    def implicit_update(self, state, nbrs, box, dt):
+    def implicit_update(self, state, nbrs, box, dt, stepping=None):
         """Exact drag update of grains (and gas, with back-reaction) over dt (eqs. S5-S7).
 
         Called by the simulation with dt/2 before the first kick and after the last kick of a
         step; gas and forcing are frozen over dt, every row reads the velocities at the start
-        of the update (Jacobi form, race-free).
+        of the update (Jacobi form, race-free). On block steps (``stepping``, ``dt`` per
+        particle) the grain-gas pairs with a stepping member, each over min(dt_a, dt_b)
+        (class docstring).
         """
-        if not self.params.active or not self.exponential or dt <= 0.0:
+        if not self.params.active or not self.exponential:
+            return
+        if stepping is not None:
+            self._block_update(state, nbrs, box, np.ascontiguousarray(dt, dtype=float), stepping)
+            return
+        if dt <= 0.0:
             return
         if nbrs is None:
             nbrs = self._neighbours(state, box)
@@ -370,6 +465,57 @@ class SuperparticleDust(DustScheme):
         finite = t_d[t_d < math.inf]
         self.last_update = DragUpdateReport(
             float(dt), float(finite.min()) if finite.size else math.inf, momentum, kinetic, heat
+        )
+
+    def _block_update(self, state, nbrs, box, dt, stepping):
+        """The exponential update on block steps: each grain's impulse of eq. S7 split into
+        the shares of its gas neighbours (eq. S1), each pair with a stepping member over its
+        own step, the gas taking the opposite of each share and its heat."""
+        # the stepping particles and their partners, whose rows the engine made whole
+        rows = stepping | (nbrs.indptr[1:] > nbrs.indptr[:-1])
+        rho_gas, v_gas, cs, gamma, _ = self.gas_at_grains(state, nbrs, box)
+        t_d = self.stopping_times(state, rho_gas, v_gas, cs, gamma)
+        self._store(state, rho_gas, t_d, rows)
+        phase = state.phase()
+        active = state.active_mask() & rows
+        back = bool(self.params.back_reaction)
+        n = state.n
+        geometry = self._geometry(state, nbrs, box)
+        grains = (
+            state.v,
+            state.rho,
+            rho_gas,
+            v_gas,
+            state["grain_relative_acceleration"],
+            t_d,
+            back,
+        )
+        dv_total, dv_drag = np.empty((n, 3)), np.empty((n, 3))
+        _kernels.block_grain_impulse_kernel(
+            phase, active, stepping, dt, *geometry, *grains, dv_total, dv_drag
+        )
+        v_old = state.v.copy()
+        momentum_before = np.sum(state.m[:, None] * v_old, axis=0)
+        v_new = v_old + dv_total
+        heat = 0.0
+        if back:
+            du = np.empty(n)
+            _kernels.block_gas_impulse_kernel(
+                phase, active, stepping, dt, *geometry, v_old, *grains[1:], v_new, du
+            )
+            state.u += du
+            heat = float(np.sum(state.m * du))
+        state.v[:] = v_new
+        free = np.sum(state.m[:, None] * (dv_total - dv_drag), axis=0)
+        momentum = np.sum(state.m[:, None] * state.v, axis=0) - momentum_before - free
+        kinetic = 0.5 * float(np.sum(state.m * (np.sum(state.v**2, axis=1) - np.sum(v_old**2, 1))))
+        finite = t_d[rows & (t_d < math.inf)]
+        self.last_update = DragUpdateReport(
+            float(np.max(dt[stepping])) if stepping.any() else 0.0,
+            float(finite.min()) if finite.size else math.inf,
+            momentum,
+            kinetic,
+            heat,
         )
 
     # --- snapshots ---------------------------------------------------------------------------

@@ -121,6 +121,34 @@ class TwoFluidDust(DustScheme):
     Owns ``stopping_time`` (output: the shortest t_s over each particle's gas-dust pairs).
     Requires hydro for the gas pressure and sound speed.
 
+    Block steps (``run.timestepping = "individual"``; docs/timesteps.md):
+
+    * explicit drag -- ``compute_derivatives`` writes the drag of the active particles only,
+      summed over all their partners at the partners' predicted state (the partners' kernel
+      sums and velocity gradients from their own rows, :meth:`rows_with_neighbours`); an
+      inactive particle keeps the drag of its own step's start, so a pair's two forces are
+      equal and opposite only where both members are evaluated together (momentum is
+      conserved over a block to the order of the time error, exactly with one bin). Each
+      particle's criterion is ``drag_factor`` times its own shortest pair t_s.
+    * implicit drag -- no derivative and no time-step limit; :meth:`implicit_update` relaxes,
+      before the opening kick and after the closing kick of the steps that start or end, the
+      pairs with at least one stepping member, each over min(dt_a, dt_b) (a Strang half of
+      it), with the same weights E_ab, G_ab as on global steps: the stepping particles and
+      their partners (the other phase within reach) are solved together in one Jacobi
+      sweep; a partner takes the opposite impulse of each of its pairs with a stepping
+      particle (and a gas partner the pair's heat), so momentum is conserved to round-off and
+      kinetic plus thermal energy as on global steps; the pairs of two non-stepping particles
+      and every other particle are left alone. The rates Lambda of the stepping particles
+      and partners are summed over all their pairs.
+
+    What it reads from the neighbours (``halo_fields``): position, velocity, mass, density,
+    smoothing length, sound speed and pressure (the pair's t_s, from the gas member), and,
+    through the pair weights, each neighbour's kernel sum S_b and velocity gradient, which the
+    neighbour sums over its own row (two neighbour layers); the implicit drag also reads the
+    neighbours' accelerations (the forcing of eq. T8b) and changes the partners' velocities
+    and the gas partners' u. Inactive particles: nothing is computed for them (explicit: their
+    rates stay; implicit: only as partners).
+
     Parameters
     ----------
     params : TwoFluidDustParams
@@ -131,6 +159,18 @@ class TwoFluidDust(DustScheme):
 
     Params = TwoFluidDustParams
     requires = ("hydro",)
+    block_steps = True
+    halo_fields = (
+        "position",
+        "velocity",
+        "mass",
+        "density",
+        "smoothing_length",
+        "omega",
+        "sound_speed",
+        "pressure",
+        "acceleration",
+    )
     # the drag gathers each gas particle's dust partners from its row, and the dust's gas
     # partners by transposing those (:meth:`_prepare_pairs`): dust rows need no gas
     active_other_phase_rows = (_kernels.GAS,)
@@ -275,8 +315,9 @@ class TwoFluidDust(DustScheme):
             kernel_sum[kernel_sum <= 0.0] = 1.0
         return pair_arrays, kernel_sum
 
-    def drag_rates(self, state, nbrs, box, prepared=None):
-        """The explicit drag terms at the current state (eqs. T3-T7).
+    def drag_rates(self, state, nbrs, box, prepared=None, rows=None):
+        """The explicit drag terms at the current state (eqs. T3-T7), of the particles of the
+        mask ``rows`` (every particle by default; the others get zeros).
 
         Returns
         -------
@@ -299,18 +340,23 @@ class TwoFluidDust(DustScheme):
         dudt = np.empty(n)
         rate = np.empty(n)
         stopping_time = np.empty(n)
+        if rows is None:
+            rows = np.ones(n, dtype=np.bool_)
         _kernels.drag_rates_kernel(
-            state.phase(), *pair_arrays, kernel_sum, accel, dudt, rate, stopping_time
+            state.phase(), *pair_arrays, kernel_sum, rows, accel, dudt, rate, stopping_time
         )
         np.minimum(stopping_time, NO_DRAG, out=stopping_time)
         return accel, dudt, stopping_time, rate, kernel_sum
 
-    def _relaxation_rates(self, state, pair_arrays, kernel_sum):
-        """Lambda_a of eq. T7 and the shortest pair stopping time of every particle."""
+    def _relaxation_rates(self, state, pair_arrays, kernel_sum, rows=None):
+        """Lambda_a of eq. T7 and the shortest pair stopping time of the particles of the mask
+        ``rows`` (every particle by default)."""
         rate = np.empty(state.n)
         stopping_time = np.empty(state.n)
+        if rows is None:
+            rows = np.ones(state.n, dtype=np.bool_)
         _kernels.relaxation_rate_kernel(
-            state.phase(), *pair_arrays, kernel_sum, rate, stopping_time
+            state.phase(), *pair_arrays, kernel_sum, rows, rate, stopping_time
         )
         np.minimum(stopping_time, NO_DRAG, out=stopping_time)
         return rate, stopping_time
@@ -318,19 +364,45 @@ class TwoFluidDust(DustScheme):
     def compute_derivatives(self, state, nbrs, box, derivs):
         if not self.params.active:
             return
+        active = derivs.active
+        partial = active is not None and active.shape[0] < state.n
         if self.implicit:
             # the drag itself comes at the end of the step, which also refreshes the stopping
             # times; they are computed here only before the first update (outputs, the first
-            # step's diagnostics), a neighbour pass saved on every later step
-            if self.last_update is None:
+            # step's diagnostics), a neighbour pass saved on every later step; on block steps
+            # only at an evaluation of every particle (a restart inside a block has them from
+            # its snapshot)
+            if self.last_update is None and not partial:
                 pair_arrays, kernel_sum = self._prepare_pairs(state, nbrs, box, gradient=False)
                 _, stopping_time = self._relaxation_rates(state, pair_arrays, kernel_sum)
                 state["stopping_time"][:] = stopping_time
             return
-        accel, dudt, stopping_time, _, _ = self.drag_rates(state, nbrs, box)
-        derivs.a += accel
-        derivs.dudt += dudt
-        state["stopping_time"][:] = stopping_time
+        if not partial:
+            accel, dudt, stopping_time, _, _ = self.drag_rates(state, nbrs, box)
+            derivs.a += accel
+            derivs.dudt += dudt
+            state["stopping_time"][:] = stopping_time
+            return
+        # block steps: the drag of the active particles, against their neighbours' predicted
+        # state; the pair weights read the neighbours' kernel sums and velocity gradients,
+        # which need the neighbours' own rows
+        rows = np.zeros(state.n, dtype=np.bool_)
+        rows[active] = True
+        whole = self.rows_with_neighbours(state, nbrs, box, rows)
+        accel, dudt, stopping_time, _, _ = self.drag_rates(state, whole, box, rows=rows)
+        derivs.a[active] += accel[active]
+        derivs.dudt[active] += dudt[active]
+        state["stopping_time"][active] = stopping_time[active]
+
+    def timestep_particles(self, state, derivs, idx):
+        """dt <= ``drag_factor`` t_s of each particle (its shortest pair stopping time) with the
+        explicit drag; no limit with the implicit one or for boundary particles."""
+        limit = np.full(idx.shape[0], np.inf)
+        if not self.params.active or self.implicit:
+            return limit
+        moving = state.active_mask()[idx]
+        limit[moving] = self.params.drag_factor * state["stopping_time"][idx[moving]]
+        return limit
 
     def timestep(self, state, derivs):
         if not self.params.active or self.implicit:
@@ -350,7 +422,7 @@ class TwoFluidDust(DustScheme):
         radius = self.kernel.radius * state.h
         return find_neighbours(tree, state.x, radius, box, symmetric=True, phase=state.phase())
 
-    def implicit_update(self, state, nbrs, box, dt, accel=None, kicked=False):
+    def implicit_update(self, state, nbrs, box, dt, accel=None, kicked=False, stepping=None):
         """A split step dt of pairwise exponentially relaxed drag (eqs. T7-T9), in place.
 
         The velocities of gas and dust relax towards each other pair by pair with the weight
@@ -364,35 +436,54 @@ class TwoFluidDust(DustScheme):
         dt less the free change the kick gives (eq. T8b), so that with t_s << dt the drift
         moves gas and dust apart at the terminal velocity t_s Delta a, not at Delta a dt/2.
         Without ``accel`` the drag alone (eq. T8).
+
+        On block steps (``stepping``, ``dt`` per particle) the pairs with a stepping member,
+        each over min(dt_a, dt_b) (see the class docstring).
         """
-        if not self.params.active or not self.implicit or dt <= 0.0:
+        if not self.params.active or not self.implicit:
             return
-        if nbrs is None:
-            nbrs = self._neighbours(state, box)
+        n = state.n
+        if stepping is None:
+            if dt <= 0.0:
+                return
+            if nbrs is None:
+                nbrs = self._neighbours(state, box)
+            rows = np.ones(n, dtype=np.bool_)
+            stepping = rows
+            steps = np.full(n, float(dt))
+        else:
+            steps = np.ascontiguousarray(dt, dtype=np.float64)
+            # the stepping particles and their partners, whose rows the engine made whole;
+            # their pairs' weights read their partners' kernel sums too (eq. T3b)
+            rows = stepping | (nbrs.indptr[1:] > nbrs.indptr[:-1])
+            nbrs = self.rows_with_neighbours(state, nbrs, box, rows)
         pair_arrays, kernel_sum = self._prepare_pairs(state, nbrs, box)
         phase = state.phase()
         # the rates Lambda alone: the explicit accelerations of drag_rates are not needed
-        rate, stopping_time = self._relaxation_rates(state, pair_arrays, kernel_sum)
-        state["stopping_time"][:] = stopping_time
+        rate, stopping_time = self._relaxation_rates(state, pair_arrays, kernel_sum, rows)
+        state["stopping_time"][rows] = stopping_time[rows]
         # 1 - exp(-Lambda dt) per particle: the pairs' E_ab follow from it without exp
-        relaxed = -np.expm1(-rate * float(dt))
-        active = state.active_mask()
+        relaxed = -np.expm1(-rate * steps)
+        active = state.active_mask() & rows
         v_old = state.v
         v_new = np.empty_like(v_old)
-        forcing = np.zeros((state.n, 3)) if accel is None else np.ascontiguousarray(accel)
-        split = (kernel_sum, rate, relaxed, float(dt), forcing, 1.0 if kicked else 0.0)
-        _kernels.implicit_velocity_kernel(phase, active, *pair_arrays, *split, v_new)
-        du = np.empty(state.n)
-        _kernels.implicit_heating_kernel(phase, active, *pair_arrays, *split, v_new, du)
+        forcing = np.zeros((n, 3)) if accel is None else np.ascontiguousarray(accel)
+        split = (kernel_sum, rate, relaxed, steps, forcing, 1.0 if kicked else 0.0)
+        _kernels.implicit_velocity_kernel(phase, active, stepping, *pair_arrays, *split, v_new)
+        du = np.empty(n)
+        _kernels.implicit_heating_kernel(phase, active, stepping, *pair_arrays, *split, v_new, du)
         kinetic = 0.5 * float(
             np.sum(state.m * (np.sum(v_new**2, axis=1) - np.sum(v_old**2, axis=1)))
         )
         heat = float(np.sum(state.m * du))
         state.v[:] = v_new
         state.u += du
-        finite = stopping_time[stopping_time < NO_DRAG]
+        finite = stopping_time[rows & (stopping_time < NO_DRAG)]
         self.last_update = ImplicitDragReport(
-            float(dt), float(finite.min()) if finite.size else math.inf, kinetic, heat
+            float(np.max(steps[stepping])) if stepping.any() else 0.0,
+            float(finite.min()) if finite.size else math.inf,
+            kinetic,
+            heat,
         )
 
     # --- snapshots ---------------------------------------------------------------------------
