@@ -71,9 +71,26 @@ def _masks(state):
     return state.ptype == 1, state.ptype == 0
 
 
-def run_dustybox(integrator, law=None, ndim=2, nx=24):
-    """Phantom's dustybox protocol: 100 steps of 1e-3, the error maxima over every step."""
+def advance(sim, dt):
+    """One step of dt (global steps), or block steps to the next multiple of dt (individual
+    steps with ``dtout = dt``: every block ends there)."""
+    if sim.clock is None:
+        sim.step(dt)
+        return
+    if sim.step_count == 0:
+        sim._maybe_output(None, None)
+    target = sim.time + dt
+    while sim.time < target * (1.0 - 1e-12):
+        sim.substep()
+        sim._maybe_output(None, None)
+
+
+def run_dustybox(integrator, law=None, ndim=2, nx=24, timestepping="global"):
+    """Phantom's dustybox protocol: 100 steps of 1e-3, the error maxima over every step
+    (on block steps, at the end of every block of 1e-3)."""
     params = {"dust_two_fluid.integrator": integrator, **(law or {})}
+    if timestepping == "individual":
+        params.update(timestepping="individual", dtout=BOX_DT, tmax=BOX_DT * BOX_STEPS)
     sim = Simulation(resolve_config("dustybox", progress=False, ndim=ndim, nx=nx, **params))
     p = sim.config.sections["setup"]
     module = next(m for m in sim.modules if isinstance(m, TwoFluidDust))
@@ -83,7 +100,7 @@ def run_dustybox(integrator, law=None, ndim=2, nx=24):
         0.0,
     )
     for _ in range(BOX_STEPS):
-        sim.step(BOX_DT)
+        advance(sim, BOX_DT)
         t = sim.time
         if law is None:
             ref = dustybox.exact(p, t)
@@ -139,17 +156,22 @@ def test_drag_kernel_normalisation():
     assert drag_kernel_norm(0, 1) == pytest.approx(2.0, rel=1e-14)
 
 
+@pytest.mark.parametrize("timestepping", ["global", "individual"])
 @pytest.mark.parametrize("integrator", ["explicit", "implicit"])
-def test_dustybox_linear_drag(integrator):
-    check_dustybox(run_dustybox(integrator), f"{integrator} K=0.35 2D")
+def test_dustybox_linear_drag(integrator, timestepping):
+    errors = run_dustybox(integrator, timestepping=timestepping)
+    check_dustybox(errors, f"{integrator} K=0.35 2D {timestepping} steps")
 
 
+@pytest.mark.parametrize("timestepping", ["global", "individual"])
 @pytest.mark.parametrize("integrator", ["explicit", "implicit"])
 @pytest.mark.parametrize("law", ["epstein", "newton"])
-def test_dustybox_nonlinear_drag(integrator, law):
+def test_dustybox_nonlinear_drag(integrator, law, timestepping):
     """Epstein with the Kwok factor (eq. R5) and quadratic Newton drag (eq. R6)."""
-    errors = run_dustybox(integrator, EPSTEIN if law == "epstein" else NEWTON)
-    check_dustybox(errors, f"{integrator} {law} 2D")
+    errors = run_dustybox(
+        integrator, EPSTEIN if law == "epstein" else NEWTON, timestepping=timestepping
+    )
+    check_dustybox(errors, f"{integrator} {law} 2D {timestepping} steps")
 
 
 # the explicit integrator here; the implicit one (twice the time) is a validation row
@@ -322,7 +344,11 @@ def test_implicit_drag_conserves_momentum_and_energy(rng):
 def wave_runs(run_setup):
     """The two-fluid dustywave runs shared by the tests below (1D, implicit drag, t = 2)."""
     cases = [(K, 64) for K in (0.01, 1.0, 100.0)] + [(1.0, nx) for nx in (32, 128)]
-    return {(K, nx): run_setup("dustywave", drag_coefficient=K, nx=nx) for K, nx in cases}
+    runs = {(K, nx): run_setup("dustywave", drag_coefficient=K, nx=nx) for K, nx in cases}
+    runs["individual"] = run_setup(
+        "dustywave", drag_coefficient=1.0, nx=64, timestepping="individual"
+    )
+    return runs
 
 
 def _wave_errors(sim):
@@ -335,6 +361,20 @@ def test_dustywave_two_fluid_accuracy(wave_runs, K):
     print(
         f"dustywave two-fluid K={K:g} 64/wavelength t=2: L2/A gas {err_gas:.4f}, dust "
         f"{err_dust:.4f} (threshold {TOL_WAVE_L2})"
+    )
+    assert max(err_gas, err_dust) <= TOL_WAVE_L2
+
+
+def test_dustywave_two_fluid_accuracy_block_steps(wave_runs):
+    """K = 1 on block steps (gas and dust in their own bins), within the threshold of the
+    global steps."""
+    sim = wave_runs["individual"]
+    err_gas, err_dust = _wave_errors(sim)
+    bins = np.unique(sim.clock.bins)
+    print(
+        f"dustywave two-fluid K=1 64/wavelength t=2, block steps (bins {bins.tolist()}): L2/A "
+        f"gas {err_gas:.4f}, dust {err_dust:.4f} (threshold {TOL_WAVE_L2}); global steps "
+        f"{max(_wave_errors(wave_runs[(1.0, 64)])):.4f}"
     )
     assert max(err_gas, err_dust) <= TOL_WAVE_L2
 
