@@ -164,7 +164,7 @@ def test_refusals_before_work():
     with pytest.raises(ValueError, match="timestepping"):
         resolve_config("sedov", timestepping="adaptive")
     with pytest.raises(ValueError, match="global steps only"):
-        Simulation(resolve_config("dustybox", timestepping="individual", progress=False))
+        Simulation(resolve_config("radiation_pulse", timestepping="individual", progress=False))
 
 
 def test_log_holds_updates_and_bins(tmp_path):

@@ -173,7 +173,7 @@ def test_dustywave_k1000_block_steps_match_global():
 # --- the block contract of the split updates ---------------------------------------------------
 
 
-def _random_two_fluid(rng, n_gas=600, n_dust=120):
+def _random_two_fluid(rng, n_gas=600, n_dust=120, timestepping="individual", **params):
     """Gas and dust at random positions with random velocities and thermal energies in a
     periodic unit square (Phantom's test_drag in 2D, smaller): h, c_s and so the bins vary."""
     x = np.zeros((n_gas + n_dust, 3))
@@ -189,17 +189,18 @@ def _random_two_fluid(rng, n_gas=600, n_dust=120):
     config = resolve_config(
         "dustybox",
         progress=False,
-        ndim=2,
-        timestepping="individual",
-        tmax=0.05,
-        dtout=0.05,
         **{
+            "ndim": 2,
+            "timestepping": timestepping,
+            "tmax": 0.05,
+            "dtout": 0.05,
             "hydro.eos": "adiabatic",
             "hydro.gamma": 5.0 / 3.0,
             "dust_two_fluid.law": "epstein",
             "dust_two_fluid.grain_size": 0.05,
             "dust_two_fluid.grain_density": 1.0,
             **IMPLICIT,
+            **params,
         },
     )
     physics = {"dust_one_fluid": {"active": False}}
@@ -345,3 +346,37 @@ def test_restart_inside_a_block_is_bitwise(tmp_path):
     assert a.time == b.time and a.step_count == b.step_count
     for name in (*RESTART_FIELDS, "stopping_time"):
         np.testing.assert_array_equal(a[name], b[name], err_msg=name)
+
+
+def test_explicit_drag_momentum_over_a_block(rng):
+    """The explicit drag on block steps: an inactive particle keeps the drag of its step's
+    start, so the pair forces balance only between particles evaluated together, and
+    momentum is conserved over a block to the time error (as hydro's forces are; global steps:
+    round-off). Measured over one block of the random mixture, with and without the drag,
+    beside the global steps; the assertions are on the global steps and on the bins."""
+    drift = {}
+    for label, timestepping, extra in (
+        ("block", "individual", {}),
+        ("block, no drag", "individual", {"dust_two_fluid.active": False}),
+        ("global", "global", {}),
+    ):
+        sim = _random_two_fluid(
+            np.random.default_rng(20261213),
+            timestepping=timestepping,
+            tmax=0.01,
+            dtout=0.01,
+            **{"dust_two_fluid.integrator": "explicit", **extra},
+        )
+        p0 = _momentum(sim.state)
+        scale = float(np.sum(sim.state.m * np.sqrt(np.sum(sim.state.v**2, axis=1))))
+        sim.run(None)
+        drift[label] = float(np.abs(_momentum(sim.state) - p0).max()) / scale
+        if label == "block":
+            bins = _bins(sim)
+    print(
+        "explicit drag, one block of 0.01, |sum m v change| / sum m |v|: "
+        + ", ".join(f"{k} {v:.2e}" for k, v in drift.items())
+        + f" (threshold {ROUND_OFF:g} on global steps); bins {bins}"
+    )
+    assert len(bins) >= MIN_BINS
+    assert drift["global"] <= ROUND_OFF

@@ -38,14 +38,21 @@ def _one_fluid(sim):
 # --- dustywave -------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("K", [0.01, 1.0, 100.0, 1000.0])
-def test_dustywave_one_fluid(K, run_setup):
-    sim = run_setup("dustywave", method="onefluid", drag_coefficient=K, nx=64)
+@pytest.mark.parametrize(
+    "K, timestepping",
+    [(K, "global") for K in (0.01, 1.0, 100.0, 1000.0)]
+    + [(K, "individual") for K in (1.0, 1000.0)],
+)
+def test_dustywave_one_fluid(K, timestepping, run_setup):
+    sim = run_setup(
+        "dustywave", method="onefluid", drag_coefficient=K, nx=64, timestepping=timestepping
+    )
     err_gas, err_dust = dv.dustywave_errors(sim, sim.config.sections["setup"])
+    bins = "" if sim.clock is None else f", bins {np.unique(sim.clock.bins).tolist()}"
     print(
-        f"dustywave one-fluid K={K:g} 64/wavelength t=2: L2/A gas {err_gas:.4f}, dust "
-        f"{err_dust:.4f} (threshold {TOL_WAVE_L2}); {sim.step_count} steps, eps clips "
-        f"{_one_fluid(sim).clipped_total}"
+        f"dustywave one-fluid K={K:g} 64/wavelength t=2 {timestepping} steps: L2/A gas "
+        f"{err_gas:.4f}, dust {err_dust:.4f} (threshold {TOL_WAVE_L2}); {sim.step_count} "
+        f"steps, {sim.total_updates} updates{bins}, eps clips {_one_fluid(sim).clipped_total}"
     )
     assert max(err_gas, err_dust) <= TOL_WAVE_L2
     assert _one_fluid(sim).clipped_total == 0
@@ -214,14 +221,25 @@ def test_dustyshock_one_fluid(method, run_setup):
 # --- dustybox ------------------------------------------------------------------------------------
 
 
-def test_dustybox_one_fluid():
+@pytest.mark.parametrize("timestepping", ["global", "individual"])
+def test_dustybox_one_fluid(timestepping):
     """dv decays as exp(-t/t_s), t_s = eps (1 - eps) rho / K, to 1e-4 relative (2D, 100 steps
-    of 1e-3 as the two-fluid box); the barycentric velocity and eps stay put."""
-    sim = Simulation(resolve_config("dustybox", progress=False, ndim=2, method="onefluid"))
+    of 1e-3 as the two-fluid box, on block steps blocks of 1e-3); the barycentric velocity
+    and eps stay put."""
+    params = {"timestepping": timestepping, "dtout": 1e-3, "tmax": 0.1}
+    sim = Simulation(
+        resolve_config("dustybox", progress=False, ndim=2, method="onefluid", **params)
+    )
     p = sim.config.sections["setup"]
     worst = 0.0
-    for _ in range(100):
-        sim.step(1e-3)
+    sim._maybe_output(None, None)
+    for step in range(100):
+        if sim.clock is None:
+            sim.step(1e-3)
+        else:
+            while sim.time < (step + 1) * 1e-3 * (1.0 - 1e-12):
+                sim.substep()
+                sim._maybe_output(None, None)
         ref = dustybox.exact(p, sim.time)
         delta_v = sim.state["dust_velocity_difference"][:, 0]
         worst = max(worst, float(np.abs(delta_v / ref["delta_v"] - 1.0).max()))
@@ -232,6 +250,47 @@ def test_dustybox_one_fluid():
     )
     assert worst <= TOL_BOX
     assert drift <= TOL_BOX
+
+
+def _dust_mass_change(setup, timestepping, **params):
+    sim = Simulation(
+        resolve_config(
+            setup,
+            progress=False,
+            method="onefluid",
+            drag_coefficient=1.0,
+            timestepping=timestepping,
+            **params,
+        )
+    )
+    s = sim.state
+    mass0 = float(np.sum(s.m * s["dust_fraction"]))
+    sim.run(None)
+    return sim, abs(float(np.sum(s.m * s["dust_fraction"])) / mass0 - 1.0)
+
+
+def test_dust_mass_on_block_steps():
+    """On block steps the corrector pairs the rates of each particle's own two evaluations,
+    and a pair's two rates are equal and opposite only where both members were evaluated
+    together: with every particle in one bin (the wave) sum m eps is conserved to round-off
+    as on global steps; in several bins (the shock's first 0.05) to the time error, measured
+    and reported beside the global steps'."""
+    wave, change = _dust_mass_change("dustywave", "individual", nx=32, amplitude=0.05, tmax=0.5)
+    shock = {
+        ts: _dust_mass_change("dustyshock", ts, nx=64, tmax=0.05, dtout=0.05)
+        for ts in ("global", "individual")
+    }
+    print(
+        f"one-fluid wave A=0.05 on block steps (bins {np.unique(wave.clock.bins).tolist()}): "
+        f"|d(sum m eps)|/sum m eps = {change:.1e} (threshold {TOL_DUST_MASS}); shock to "
+        f"t = 0.05: block steps {shock['individual'][1]:.1e} (bins "
+        f"{np.unique(shock['individual'][0].clock.bins).tolist()}), global steps "
+        f"{shock['global'][1]:.1e}"
+    )
+    assert change <= TOL_DUST_MASS
+    assert len(np.unique(shock["individual"][0].clock.bins)) >= 2
+    for sim in (wave, shock["individual"][0]):
+        assert _one_fluid(sim).clipped_total == 0
 
 
 def test_dust_mass_conserved_in_a_wave():

@@ -411,13 +411,17 @@ class OneFluidDust(DustScheme):
         # the rows written: every particle on global steps, the active ones on block steps
         # (the sums below run over every row, and an inactive particle's row is empty there)
         rows = slice(None)
-        hint = np.full(n, self._dt_hint)
+        # block steps keep each particle's last step in a field (every evaluation of a run on
+        # them, whether some or all particles are active, reads it)
+        if STEP_LENGTH.name in state.fields:
+            hint = state[STEP_LENGTH.name]
+        else:
+            hint = np.full(n, self._dt_hint)
         if derivs.active is not None and derivs.active.shape[0] < n:
             rows = derivs.active
             mask = np.zeros(n, dtype=np.bool_)
             mask[rows] = True
             gas = gas & mask
-            hint = state[STEP_LENGTH.name] if STEP_LENGTH.name in state.fields else np.zeros(n)
         eps = _eps_of_s(state["dust_fraction_s"])
         one_minus = np.where(gas, 1.0 - eps, 1.0)
         # hydro's du/dt is per unit mixture mass; the gas holds all of it (eq. O5)
@@ -578,6 +582,9 @@ class OneFluidDust(DustScheme):
         state["dust_fraction"][:] = eps_new
         state["dust_fraction_s"][:] = s_new
         self._dt_hint = float(dt)
+        if STEP_LENGTH.name in state.fields:
+            # a run on global steps from a snapshot of one on block steps
+            state[STEP_LENGTH.name][:] = float(dt)
         self.clipped_total += int(clipped)
         self.last_update = OneFluidReport(
             float(dt), int(clipped), float(np.sum(state.m * eps_new)), self.clipped_total
