@@ -304,8 +304,17 @@ class SuperparticleDust(DustScheme):
         self._store(state, rho_gas, t_d, rows)
         accel = np.empty((state.n, 3))
         dudt = np.empty(state.n)
-        if rows is not None:
-            self._gas_drag_time(state, nbrs, box, rows, rho_gas, np.minimum(t_d, NO_DRAG))
+        if self.params.back_reaction:
+            # the gas's criterion on block steps (also at an evaluation of every particle:
+            # the first, and each at a block's end)
+            self._gas_drag_time(
+                state,
+                nbrs,
+                box,
+                np.ones(state.n, dtype=np.bool_) if rows is None else rows,
+                rho_gas,
+                np.minimum(t_d, NO_DRAG),
+            )
         _kernels.explicit_rates_kernel(
             state.phase(),
             state.active_mask() if rows is None else state.active_mask() & rows,
