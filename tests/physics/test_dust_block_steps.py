@@ -313,38 +313,57 @@ def test_split_update_conserves_on_block_steps(module, rng):
 RESTART_FIELDS = ("position", "velocity", "internal_energy", "smoothing_length", "density")
 
 
-def test_restart_inside_a_block_is_bitwise(tmp_path):
-    """The K = 1000 dustybox on block steps (two bins), stopped by max_steps inside a block and
-    resumed from that snapshot, ends bitwise where the uninterrupted run does."""
-    params = {
-        "ndim": 1,
-        "nx": 24,
-        "drag_coefficient": 1000.0,
-        "tmax": 0.1,
-        "dtout": 0.05,
-        "timestepping": "individual",
-        "progress": False,
-        **IMPLICIT,
-    }
+RESTARTS = {
+    # two-fluid implicit drag, gas and dust in two bins
+    "dust_two_fluid": (
+        "dustybox",
+        {"ndim": 1, "nx": 24, "drag_coefficient": 1000.0, "tmax": 0.1, "dtout": 0.05, **IMPLICIT},
+        2,
+    ),
+    # one-fluid (its per-particle dv prediction step in the snapshot), bins 0-3
+    "dust_one_fluid": (
+        "dustyshock",
+        {"method": "onefluid", "drag_coefficient": 1.0, "nx": 64, "tmax": 0.05, "dtout": 0.025},
+        2,
+    ),
+    # super-particles, exponential update (a grain in uniform gas: one bin)
+    "dust_superparticles": ("dustgrains", {"nx": 8, "stokes_number": 1.0, "tmax": 0.5}, 1),
+}
+
+
+MODULE_FIELDS = {
+    "dust_two_fluid": ("stopping_time",),
+    "dust_one_fluid": ("dust_fraction", "dust_fraction_s", "dust_velocity_difference"),
+    "dust_superparticles": ("grain_stopping_time", "grain_relative_acceleration"),
+}
+
+
+@pytest.mark.parametrize("module", list(RESTARTS))
+def test_restart_inside_a_block_is_bitwise(tmp_path, module):
+    """A dust run on block steps, stopped by max_steps inside a block and resumed from that
+    snapshot, ends bitwise where the uninterrupted run does."""
+    setup, params, min_bins = RESTARTS[module]
+    params = {**params, "timestepping": "individual", "progress": False}
+    params.setdefault("dtout", params["tmax"] / 2)
     full = tmp_path / "full"
-    ashfall.run("dustybox", out=full, **params)
-    probe = Simulation(resolve_config("dustybox", **params))
+    ashfall.run(setup, out=full, **params)
+    probe = Simulation(resolve_config(setup, **params))
     probe._maybe_output(None, None)
     while True:
         probe.substep()
         probe._maybe_output(None, None)
-        if probe.clock.in_block:
+        if probe.clock.in_block and probe.step_count > 2:
             break
-    assert len(_bins(probe)) >= MIN_BINS
+    assert len(_bins(probe)) >= min_bins
     stopped = tmp_path / "stopped"
-    sim = ashfall.run("dustybox", out=stopped, max_steps=probe.step_count, **params)
+    sim = ashfall.run(setup, out=stopped, max_steps=probe.step_count, **params)
     assert sim.clock.in_block
     again = tmp_path / "again"
-    ashfall.run("dustybox", out=again, restart=ashfall.snapshots(stopped)[-1], max_steps=10**9)
+    ashfall.run(setup, out=again, restart=ashfall.snapshots(stopped)[-1], max_steps=10**9)
     a = ashfall.load(ashfall.snapshots(full)[-1])
     b = ashfall.load(ashfall.snapshots(again)[-1])
     assert a.time == b.time and a.step_count == b.step_count
-    for name in (*RESTART_FIELDS, "stopping_time"):
+    for name in (*RESTART_FIELDS, *MODULE_FIELDS[module]):
         np.testing.assert_array_equal(a[name], b[name], err_msg=name)
 
 
