@@ -759,7 +759,8 @@ class Simulation:
         self._just_wrote = False
         tol = 1 - 1e-12
         if self.time >= self.next_output_time * tol or self.time >= self.tmax * tol:
-            while self.next_output_time <= self.time * (1 + 1e-12):
+            # dtout is 0 only with tmax = 0 (the initial state's forces): one output, at t = 0
+            while self.dtout > 0.0 and self.next_output_time <= self.time * (1 + 1e-12):
                 self.next_output_time += self.dtout
             self.next_output_time = min(self.next_output_time, self.tmax)
             if self.time >= self.tmax * tol:
