@@ -16,6 +16,7 @@ TINY = {
     "uniformbox": {"nx": 6},
     "dustgrains": {"nx": 8},
     "dustsettle": {"nx": 8, "relax_orbits": 0.05},
+    "plummer": {"n": 200, "tmax": 1.0},
 }
 
 

@@ -1,0 +1,208 @@
+"""Self-gravity: module ``gravity`` (kernel-softened, on a kd-tree with quadrupole nodes).
+
+docs/gravity.md holds the equations (Price & Monaghan 2007, MNRAS 374, 1347) and the
+accuracy measured.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ashfall.config.spec import param
+from ashfall.neighbours.tree import _bottom_up_order, build_tree
+from ashfall.physics.base import PhysicsModule
+from ashfall.physics.gravity import _kernels
+from ashfall.registry import register_physics
+from ashfall.state.particles import FieldSpec
+
+#: particles per leaf of the gravity tree: leaves are opened into direct pairs, so a few
+#: more than the neighbour search's 12 cost little and make the tree shallower
+LEAF_SIZE = 16
+
+POTENTIAL = FieldSpec(
+    "potential", 1, {"L": 2, "t": -2}, "gravity", "Gravitational potential (softened)"
+)
+ACCELERATION = FieldSpec(
+    "gravitational_acceleration",
+    3,
+    {"L": 1, "t": -2},
+    "gravity",
+    "Acceleration by self-gravity",
+)
+ZETA = FieldSpec(
+    "gravity_zeta",
+    1,
+    {"L": 2, "t": -2},
+    "gravity",
+    "Softening correction zeta/Omega, (dh/drho) sum_b m_b dphi/dh / Omega (G = 1)",
+)
+
+
+@dataclass(frozen=True)
+class GravityParams:
+    """Self-gravity (config section ``[gravity]``)."""
+
+    opening_angle: float = param(
+        0.5,
+        "tree opening angle theta (node size / distance); 0 is the direct O(N^2) sum",
+        lo=0.0,
+        hi=1.5,
+        hi_open=True,
+    )
+
+
+@register_physics("gravity")
+class Gravity(PhysicsModule):
+    """Kernel-softened self-gravity with adaptive softening h (Price & Monaghan 2007).
+
+    Pairs closer than 2 max(h_a, h_b) feel the cubic-spline-softened force, the average of
+    the two kernels' (their eq. 13 symmetrised as in Phantom), and the correction for the
+    softening lengths' dependence on position, zeta/Omega (their eq. 27); farther matter
+    is taken node by node from a kd-tree (the engine's, :func:`ashfall.neighbours.build_tree`)
+    as point masses with quadrupoles about the centre of mass: multipole order 2, the
+    monopole, no dipole (zero about the centre of mass), and the traceless quadrupole.
+    ``opening_angle = 0`` opens every node: the direct sum, the oracle of the tests.
+
+    On block steps the node moments are rebuilt each evaluation from every particle's
+    current (drifted) positions and masses, and the walk runs for ``derivs.active``;
+    its rows of ``derivs.a``, ``potential`` and ``gravitational_acceleration`` are written.
+    The time-step criterion is the engine's force criterion sqrt(h/|a|), which sees the
+    gravitational acceleration in ``derivs.a``: no criterion of its own.
+
+    Needs 3D, open boundaries and the cubic spline kernel (the softening functions of
+    Price & Monaghan 2007, appendix A).
+    """
+
+    Params = GravityParams
+    # the zeta correction pairs particles of one phase (those of the density sum); the
+    # pair and node forces come from the tree, not from the neighbour rows
+    other_phase_rows = ()
+    block_steps = True
+    # the walk reads every particle; the neighbour pass for zeta reads these
+    halo_fields = ("position", "mass", "smoothing_length", "density", "omega", "gravity_zeta")
+
+    def __init__(self, params: GravityParams, *, ndim, kernel, units):
+        super().__init__(params, ndim=ndim, kernel=kernel, units=units)
+        if ndim != 3:
+            raise ValueError(f"gravity needs a 3D run, this one is {ndim}D")
+        if kernel.name != "cubic":
+            raise ValueError(
+                f"gravity softens with the cubic spline only (Price & Monaghan 2007, app. A); "
+                f"the run's kernel is {kernel.name!r}"
+            )
+        self.G = float(units.G)
+
+    def fields(self):
+        return (POTENTIAL, ACCELERATION, ZETA)
+
+    def initialise(self, state):
+        state.add_field(POTENTIAL, 0.0)
+        state.add_field(ACCELERATION, 0.0)
+        state.add_field(ZETA, 0.0)
+
+    def compute_derivatives(self, state, nbrs, box, derivs):
+        if any(box.periodic):
+            raise ValueError("gravity needs open boundaries (no Ewald sums for periodic boxes)")
+        active = np.ascontiguousarray(derivs.active, dtype=np.int64)
+        accel = state["gravitational_acceleration"]
+        self.accelerations(state, nbrs, box, active, accel, state["potential"])
+        derivs.a[active] += accel[active]
+
+    def accelerations(self, state, nbrs, box, active, accel, phi):
+        """Write the gravitational acceleration and potential of the rows ``active``.
+
+        Parameters
+        ----------
+        state : ParticleState
+        nbrs : NeighbourList
+            Neighbour rows of ``active`` (for zeta, own phase).
+        box : Box
+        active : ndarray of int64
+        accel : ndarray, shape (n, 3); phi : ndarray, shape (n,)
+            Written in the rows ``active``.
+        """
+        phase = np.ascontiguousarray(state.phase())
+        zeta = state["gravity_zeta"]
+        raw = np.zeros(state.n)
+        _kernels.zeta_kernel(
+            state.x,
+            state.m,
+            state.h,
+            state.rho,
+            phase,
+            nbrs.indptr,
+            nbrs.same_end,
+            nbrs.indices,
+            active,
+            raw,
+        )
+        # inactive particles keep the zeta/Omega of their last evaluation, as they keep rho
+        # and Omega
+        zeta[active] = raw[active] / state.omega[active]
+        tree = build_tree(state.x, 3, box, LEAF_SIZE)
+        perm = tree.perm
+        mt = np.ascontiguousarray(state.m[perm])
+        ht = np.ascontiguousarray(state.h[perm])
+        nnodes = tree.nnodes
+        mass = np.empty(nnodes)
+        com = np.empty((nnodes, 3))
+        quad = np.empty((nnodes, 6))
+        hmax = np.empty(nnodes)
+        roots, above = _bottom_up_order(tree.node_count, tree.node_left, tree.node_next)
+        _kernels.node_moments(
+            tree.xt,
+            mt,
+            ht,
+            tree.leaves,
+            tree.node_start,
+            tree.node_count,
+            tree.node_left,
+            tree.node_right,
+            tree.node_next,
+            roots,
+            above,
+            mass,
+            com,
+            quad,
+            hmax,
+        )
+        _kernels.walk_kernel(
+            state.x,
+            state.m,
+            state.h,
+            zeta,
+            phase,
+            tree.xt,
+            mt,
+            ht,
+            np.ascontiguousarray(zeta[perm]),
+            np.ascontiguousarray(phase[perm]),
+            perm,
+            tree.node_lo,
+            tree.node_hi,
+            tree.node_left,
+            tree.node_next,
+            tree.node_start,
+            tree.node_count,
+            mass,
+            com,
+            quad,
+            hmax,
+            float(self.params.opening_angle),
+            self.G,
+            active,
+            accel,
+            phi,
+        )
+
+    def energies(self, state):
+        """Gravitational potential energy 0.5 sum_a m_a phi_a (docs/gravity.md eq. G8)."""
+        return {"E_grav": 0.5 * float(np.sum(state.m * state["potential"]))}
+
+    def scheme_attributes(self):
+        return {
+            "Gravity": "kd-tree, quadrupole nodes, cubic-spline softening (Price & Monaghan 2007)",
+            "Gravity opening angle": self.params.opening_angle,
+        }

@@ -1,0 +1,260 @@
+"""Self-gravity (docs/gravity.md; validation.md section 8.2): the tree against the direct sum,
+the direct sum against plain numpy, Newton's third law, the uniform sphere's potential
+energy, energy conservation and block steps."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from ashfall.analytic.gravity import uniform_sphere_potential_energy
+from ashfall.config import ConfigError, resolve_config
+from ashfall.io.log import module_energies, total_energy
+from ashfall.setups.base import InitialConditions
+from ashfall.setups.placing import cubic_lattice
+from ashfall.simulation import Simulation
+from ashfall.state import Box, ParticleState
+
+#: The production bars of the tree at theta = 0.5 on a 10^5-particle Plummer sphere: 99th
+#: percentile and maximum of |a_tree - a_direct| / |a_direct|. At the CI size (10^4) the
+#: same bars are asserted, not loosened (measured 1.2e-3 and 3.2e-3 at 10^4; docs/gravity.md).
+TREE_P99_TOL = 2.8e-3
+TREE_MAX_TOL = 2e-2
+#: validation.md 8.2: the median relative force error at the production opening angle
+TREE_MEDIAN_TOL = 1e-3
+#: direct sum against the plain numpy O(N^2) sum: round-off of the summation order
+DIRECT_TOL = 1e-12
+#: |sum m a| / sum |m a| with the direct sum: round-off (pairwise antisymmetric terms)
+MOMENTUM_TOL = 1e-12
+#: validation.md 8.2 / the issue: uniform sphere W within 1% of -3 G M^2 / (5 R)
+SPHERE_TOL = 0.01
+#: |dE/E| of a cold Plummer sphere (2000 particles, theta 0.5, C_force 0.25) from t = 0 to
+#: 0.8 (the core's free fall has begun: 30 global steps, 40 block substeps): measured 3.7e-4
+#: and 1.2e-3, the leapfrog's time-step error (halving C_force divides them by 4.8 and 13;
+#: docs/gravity.md). Bars with a margin of 1.3 over the measurement.
+ENERGY_TOL = {"global": 5e-4, "individual": 1.6e-3}
+#: -dE/dx_a / m_a by central differences against the acceleration (Price & Monaghan 2007:
+#: the force with the zeta term is the exact gradient of the softened energy): measured 1e-7,
+#: the difference step's error; without the zeta term it is 0.2 off for this particle
+GRADIENT_TOL = 1e-5
+
+
+def plummer(n, theta=0.5, **params):
+    return Simulation(
+        resolve_config("plummer", n=n, progress=False, **{"gravity.opening_angle": theta}, **params)
+    )
+
+
+def gravity_of(sim):
+    return next(m for m in sim.modules if m.name == "gravity")
+
+
+def evaluate(sim, theta, active=None):
+    """Acceleration and potential by the module at opening angle theta (rows ``active``)."""
+    grav = gravity_of(sim)
+    grav.params = dataclasses.replace(grav.params, opening_angle=theta)
+    n = sim.state.n
+    act = np.arange(n, dtype=np.int64) if active is None else active
+    a = np.zeros((n, 3))
+    phi = np.zeros(n)
+    grav.accelerations(sim.state, sim.nbrs, sim.box, act, a, phi)
+    return a, phi
+
+
+# --- a plain numpy oracle (Price & Monaghan 2007, appendix A; docs/gravity.md G1-G5) --------
+def np_phi(r, h):
+    q = r / h
+    inner = (2 / 3 * q**2 - 3 / 10 * q**4 + q**5 / 10 - 7 / 5) / h
+    with np.errstate(divide="ignore"):
+        outer = (4 / 3 * q**2 - q**3 + 3 / 10 * q**4 - q**5 / 30 - 8 / 5 + 1 / (15 * q)) / h
+        far = -1 / r
+    return np.where(q < 1, inner, np.where(q < 2, outer, far))
+
+
+def np_force(r, h):
+    q = r / h
+    inner = (4 / 3 * q - 6 / 5 * q**3 + q**4 / 2) / h**2
+    with np.errstate(divide="ignore"):
+        outer = (8 / 3 * q - 3 * q**2 + 6 / 5 * q**3 - q**4 / 6 - 1 / (15 * q**2)) / h**2
+        far = 1 / r**2
+    return np.where(q < 1, inner, np.where(q < 2, outer, far))
+
+
+def np_dphidh(r, h):
+    q = r / h
+    inner = (-2 * q**2 + 3 / 2 * q**4 - 3 / 5 * q**5 + 7 / 5) / h**2
+    outer = (-4 * q**2 + 4 * q**3 - 3 / 2 * q**4 + q**5 / 5 + 8 / 5) / h**2
+    return np.where(q < 1, inner, np.where(q < 2, outer, 0.0))
+
+
+def np_dwdr(r, h):
+    q = r / h
+    df = np.where(q < 1, -3 * q + 2.25 * q**2, np.where(q < 2, -0.75 * (2 - q) ** 2, 0.0))
+    return df / (np.pi * h**4)
+
+
+def numpy_direct(x, m, h, rho, omega, G, correction=True):
+    """O(N^2) softened accelerations and potentials with the zeta correction (without it if
+    ``correction`` is False)."""
+    dx = x[:, None, :] - x[None, :, :]
+    r = np.sqrt(np.sum(dx * dx, axis=2))
+    ha, hb = h[:, None], h[None, :]
+    zeta = -h / (3 * rho) * np.sum(m[None, :] * np_dphidh(r, ha), axis=1) / omega
+    zeta = zeta if correction else 0.0 * zeta
+    with np.errstate(invalid="ignore", divide="ignore"):
+        fr = 0.5 * (np_force(r, ha) + np_force(r, hb))
+        fr += 0.5 * (zeta[:, None] * np_dwdr(r, ha) + zeta[None, :] * np_dwdr(r, hb))
+        coef = np.where(r > 0, -m[None, :] * fr / r, 0.0)
+    a = G * np.sum(coef[:, :, None] * dx, axis=1)
+    off = ~np.eye(len(m), dtype=bool)
+    pair = np.where(off, 0.5 * (np_phi(r, ha) + np_phi(r, hb)), 0.0)
+    phi = G * (np.sum(m[None, :] * pair, axis=1) + m * np_phi(np.zeros_like(h), h))
+    return a, phi
+
+
+def test_direct_sum_equals_numpy():
+    sim = plummer(1000)
+    s = sim.state
+    a, phi = evaluate(sim, 0.0)
+    a_np, phi_np = numpy_direct(s.x, s.m, s.h, s.rho, s.omega, gravity_of(sim).G)
+    err = np.max(np.linalg.norm(a - a_np, axis=1) / np.linalg.norm(a_np, axis=1))
+    err_phi = np.max(np.abs(phi / phi_np - 1.0))
+    print(f"direct vs numpy: max |da|/|a| = {err:.1e}, |dphi/phi| = {err_phi:.1e} (tol 1e-12)")
+    assert err <= DIRECT_TOL
+    assert err_phi <= DIRECT_TOL
+
+
+def test_force_is_the_energy_gradient():
+    """The acceleration with the zeta term is -grad W / m (W the softened potential energy with
+    h solved from the density), by central differences on one particle near the centre."""
+    sim = plummer(400, theta=0.0, htol=1e-12)
+    s = sim.state
+    a = s["gravitational_acceleration"].copy()
+    i = int(np.argsort(np.linalg.norm(s.x, axis=1))[5])
+    eps = 1e-6 * s.h[i]
+    grad = np.empty(3)
+    for k in range(3):
+        w = []
+        for sign in (1.0, -1.0):
+            s.x[i, k] += sign * eps
+            sim.compute_derivatives()
+            w.append(module_energies(sim)["E_grav"])
+            s.x[i, k] -= sign * eps
+        grad[k] = -(w[0] - w[1]) / (2.0 * eps) / s.m[i]
+    sim.compute_derivatives()
+    rel = np.linalg.norm(grad - a[i]) / np.linalg.norm(a[i])
+    a_plain, _ = numpy_direct(s.x, s.m, s.h, s.rho, s.omega, gravity_of(sim).G, False)
+    rel_plain = np.linalg.norm(grad - a_plain[i]) / np.linalg.norm(a[i])
+    print(f"-grad W / m vs a: {rel:.1e} (tol {GRADIENT_TOL}); without zeta {rel_plain:.1e}")
+    assert rel <= GRADIENT_TOL
+    assert rel_plain > 100 * GRADIENT_TOL
+
+
+def test_newton_third_law_direct_sum():
+    sim = plummer(2000)
+    a, _ = evaluate(sim, 0.0)
+    ma = sim.state.m[:, None] * a
+    rel = np.linalg.norm(ma.sum(axis=0)) / np.linalg.norm(ma, axis=1).sum()
+    print(f"direct sum: |sum m a| / sum |m a| = {rel:.1e} (tol {MOMENTUM_TOL})")
+    assert rel <= MOMENTUM_TOL
+
+
+def test_tree_against_direct_sum():
+    """validation.md 8.2 at 10^4 particles: the bars of 10^5 hold, and the momentum error
+    of the one-sided walk is reported."""
+    sim = plummer(10000)
+    a0, phi0 = evaluate(sim, 0.0)
+    a, phi = evaluate(sim, 0.5)
+    err = np.linalg.norm(a - a0, axis=1) / np.linalg.norm(a0, axis=1)
+    ma = sim.state.m[:, None] * a
+    mom = np.linalg.norm(ma.sum(axis=0)) / np.linalg.norm(ma, axis=1).sum()
+    p99 = np.percentile(err, 99)
+    print(
+        f"theta 0.5, N 1e4: mean {err.mean():.2e}, median {np.median(err):.2e} (tol "
+        f"{TREE_MEDIAN_TOL}), p99 {p99:.2e} (tol {TREE_P99_TOL}), max {err.max():.2e} (tol "
+        f"{TREE_MAX_TOL}); |dphi/phi| max {np.max(np.abs(phi / phi0 - 1)):.1e}; momentum "
+        f"|sum m a| / sum |m a| = {mom:.1e}"
+    )
+    assert np.median(err) <= TREE_MEDIAN_TOL
+    assert p99 <= TREE_P99_TOL
+    assert err.max() <= TREE_MAX_TOL
+    # the walk opens every node at theta = 0 and fewer as theta grows
+    a_wide, _ = evaluate(sim, 1.0)
+    err_wide = np.linalg.norm(a_wide - a0, axis=1) / np.linalg.norm(a0, axis=1)
+    assert err_wide.mean() > err.mean()
+
+
+def uniform_sphere(nx):
+    """A unit sphere cut from a cubic lattice, total mass 1, at rest."""
+    x = cubic_lattice((-1.0, -1.0, -1.0), (1.0, 1.0, 1.0), 2.0 / nx, 3)
+    x = x[np.sum(x * x, axis=1) < 1.0]
+    n = len(x)
+    m = 1.0 / n
+    h = 1.2 * (m / (3.0 / (4.0 * np.pi))) ** (1.0 / 3.0)
+    state = ParticleState(x, np.zeros_like(x), m, h, 0.0)
+    box = Box(3, lo=(-1.0,) * 3, hi=(1.0,) * 3, periodic=(False, False, False))
+    return InitialConditions(state, box)
+
+
+def test_uniform_sphere_potential_energy():
+    """W of a uniform sphere (nx 30 across: 14,000 particles) within 1% of -3 G M^2 / 5R."""
+    config = resolve_config("plummer", n=2, progress=False, **{"gravity.opening_angle": 0.5})
+    sim = Simulation(config, ic=uniform_sphere(30))
+    w = module_energies(sim)["E_grav"]
+    exact = uniform_sphere_potential_energy(1.0, 1.0, gravity_of(sim).G)
+    rel = abs(w / exact - 1.0)
+    print(f"uniform sphere N = {sim.state.n}: W = {w:.5f}, exact {exact:.5f}, |dW/W| = {rel:.2e}")
+    assert rel <= SPHERE_TOL
+
+
+@pytest.mark.parametrize("timestepping", ["global", "individual"])
+def test_energy_conservation_cold_plummer(timestepping):
+    sim = plummer(2000, tmax=0.8, dtout=0.8, timestepping=timestepping)
+    e0 = total_energy(sim)
+    sim.run()
+    rel = abs(total_energy(sim) - e0) / abs(e0)
+    print(
+        f"cold Plummer 2000, {timestepping} steps: |dE/E| = {rel:.1e} after {sim.step_count} "
+        f"steps, t = {sim.time:.3g} (tol {ENERGY_TOL[timestepping]})"
+    )
+    assert sim.time == pytest.approx(0.8)
+    assert rel <= ENERGY_TOL[timestepping]
+
+
+def test_block_steps_active_rows_equal_full_evaluation():
+    sim = plummer(3000)
+    a_full, phi_full = evaluate(sim, 0.5)
+    rng = np.random.default_rng(3)
+    active = np.sort(rng.choice(sim.state.n, 300, replace=False)).astype(np.int64)
+    a, phi = evaluate(sim, 0.5, active)
+    assert np.array_equal(a[active], a_full[active])
+    assert np.array_equal(phi[active], phi_full[active])
+    rest = np.setdiff1d(np.arange(sim.state.n), active)
+    assert not a[rest].any()
+
+
+def test_opening_angle_range():
+    with pytest.raises(ConfigError, match="opening_angle"):
+        resolve_config("plummer", **{"gravity.opening_angle": 1.5})
+    with pytest.raises(ConfigError, match="opening_angle"):
+        resolve_config("plummer", **{"gravity.opening_angle": -0.1})
+
+
+def test_snapshot_and_log(tmp_path):
+    from ashfall import api
+    from ashfall.io.snapshot import load, snapshots
+
+    sim = api.run("plummer", tmp_path, n=500)
+    paths = snapshots(tmp_path)
+    assert len(paths) == 1 and sim.time == 0.0
+    snap = load(paths[0])
+    assert snap["potential"].shape == (500,)
+    assert snap["gravitational_acceleration"].shape == (500, 3)
+    np.testing.assert_allclose(
+        np.asarray(snap["gravitational_acceleration"]), sim.state["gravitational_acceleration"]
+    )
+    log = (tmp_path / "conserved.log").read_text()
+    header = [line for line in log.splitlines() if "E_grav" in line]
+    assert header, "the conservation log has no E_grav column"
