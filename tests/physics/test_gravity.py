@@ -19,7 +19,7 @@ from ashfall.state import Box, ParticleState
 
 #: The production bars of the tree at theta = 0.5 on a 10^5-particle Plummer sphere: 99th
 #: percentile and maximum of |a_tree - a_direct| / |a_direct|. At the CI size (10^4) the
-#: same bars are asserted, not loosened (measured 1.2e-3 and 3.2e-3 at 10^4; docs/gravity.md).
+#: same bars are asserted, not loosened (measured 1.1e-3 and 4.1e-3 at 10^4; docs/gravity.md).
 TREE_P99_TOL = 2.8e-3
 TREE_MAX_TOL = 2e-2
 #: validation.md 8.2: the median relative force error at the production opening angle

@@ -1,7 +1,7 @@
 """Compiled kernels of self-gravity: softening functions, node multipoles, the tree walk.
 
 Softening with the cubic spline (M4) kernel, support 2h, in 3D: Price & Monaghan (2007,
-MNRAS 374, 1347), appendix A, eqs. (A1)-(A3); docs/gravity.md eqs. G1-G3. The node moments
+MNRAS 374, 1347), appendix A; docs/gravity.md eqs. G1-G3. The node moments
 are built bottom-up on the engine's kd-tree (:mod:`ashfall.neighbours.tree`): mass, centre of
 mass and the traceless quadrupole about it (docs/gravity.md eq. G6). The walk is the tree's
 stackless preorder walk (``node_next``), in gather form: each active particle writes only its
@@ -21,7 +21,7 @@ SOFTENING_RADIUS = 2.0
 def soft_force(r, h):
     """dphi/dr of the cubic-spline-softened potential of a unit mass (positive, -> 1/r^2).
 
-    Price & Monaghan (2007), eq. (A2); docs/gravity.md eq. G2.
+    Price & Monaghan (2007), appendix A; docs/gravity.md eq. G2.
     """
     q = r / h
     if q >= 2.0:
@@ -38,7 +38,7 @@ def soft_force(r, h):
 def soft_potential(r, h):
     """phi(r, h) of a unit mass, the cubic-spline-softened -1/r.
 
-    Price & Monaghan (2007), eq. (A1); docs/gravity.md eq. G1. phi(0, h) = -7 / (5 h).
+    Price & Monaghan (2007), appendix A; docs/gravity.md eq. G1. phi(0, h) = -7 / (5 h).
     """
     q = r / h
     if q >= 2.0:
@@ -56,7 +56,7 @@ def soft_potential(r, h):
 def soft_dphidh(r, h):
     """d phi(r, h) / dh = -(phi~(q) + q phi~'(q)) / h^2, zero for q >= 2.
 
-    Price & Monaghan (2007), eq. (A3); docs/gravity.md eq. G3.
+    Price & Monaghan (2007), appendix A; docs/gravity.md eq. G3.
     """
     q = r / h
     if q >= 2.0:
@@ -86,7 +86,7 @@ def cubic_dwdr(r, h):
 @njit(parallel=True, cache=True)
 def zeta_kernel(x, m, h, rho, phase, indptr, same_end, indices, active, zeta):
     """zeta_a = (dh_a/drho_a) sum_b m_b dphi_ab(h_a)/dh_a over a's own-phase neighbours and
-    a itself, with dh/drho = -h/(3 rho) (Price & Monaghan 2007, eq. 27; docs/gravity.md G5).
+    a itself, with dh/drho = -h/(3 rho) (Price & Monaghan 2007, sec. 3; docs/gravity.md eq. G5).
 
     Written for the rows ``active`` only.
     """
@@ -259,8 +259,8 @@ def walk_kernel(
     grown by the softening radius 2 max(h_a, h_max,node), so that every pair inside the node
     is Newtonian. Otherwise the node is opened; the particles of an opened leaf interact
     pairwise: softened with the average of the two kernels' forces and potentials within
-    2 max(h_a, h_b) (Price & Monaghan 2007, eqs. 13 and 2.x; docs/gravity.md eq. G4), plus the
-    adaptive-softening correction with zeta/Omega of both (their eq. 27; G4) for pairs of the
+    2 max(h_a, h_b) (Price & Monaghan 2007, sec. 3; docs/gravity.md eq. G4), plus the
+    adaptive-softening correction with zeta/Omega of both (the same section; G4) for pairs of the
     same phase. theta = 0 opens every node: the direct sum. The self term phi(0, h_a) enters
     the potential. Gather form: ``accel[a]`` and ``phi[a]`` are written (not added) for the
     active rows only.
@@ -290,7 +290,14 @@ def walk_kernel(
                 node_hi[node, 0] - node_lo[node, 0],
                 max(node_hi[node, 1] - node_lo[node, 1], node_hi[node, 2] - node_lo[node, 2]),
             )
-            accept = size * size < theta2 * r2
+            # the centre of mass's offset from the box centre added to the size: a node
+            # whose mass sits at one side of its box is opened at a larger distance
+            # (Barnes 1994; Salmon & Warren 1994)
+            ox = com[node, 0] - 0.5 * (node_lo[node, 0] + node_hi[node, 0])
+            oy = com[node, 1] - 0.5 * (node_lo[node, 1] + node_hi[node, 1])
+            oz = com[node, 2] - 0.5 * (node_lo[node, 2] + node_hi[node, 2])
+            reach = size + theta * np.sqrt(ox * ox + oy * oy + oz * oz)
+            accept = reach * reach < theta2 * r2
             if accept:
                 # outside the box grown by the softening radius of every pair it holds
                 soft = SOFTENING_RADIUS * max(ha, hmax[node])

@@ -17,8 +17,11 @@ from ashfall.physics.gravity import _kernels
 from ashfall.registry import register_physics
 from ashfall.state.particles import FieldSpec
 
-#: particles per leaf of the gravity tree: leaves are opened into direct pairs, so a few
-#: more than the neighbour search's 12 cost little and make the tree shallower
+#: particles per leaf of the gravity tree. Smaller leaves walk faster but take more small
+#: nodes close by as multipoles: on a 10^4-particle Plummer sphere at theta 0.5 (one
+#: thread), leaves of 4, 8 and 16 cost 103, 116 and 148 us per particle with 99th-percentile
+#: relative force errors of 2.6e-3, 2.2e-3 and 1.1e-3 (maxima 1.6e-2, 9.6e-3, 4.1e-3);
+#: 16 keeps the production bars (2.8e-3, 2e-2) with a margin of 2.6 and 4.9
 LEAF_SIZE = 16
 
 POTENTIAL = FieldSpec(
@@ -58,12 +61,13 @@ class Gravity(PhysicsModule):
     """Kernel-softened self-gravity with adaptive softening h (Price & Monaghan 2007).
 
     Pairs closer than 2 max(h_a, h_b) feel the cubic-spline-softened force, the average of
-    the two kernels' (their eq. 13 symmetrised as in Phantom), and the correction for the
-    softening lengths' dependence on position, zeta/Omega (their eq. 27); farther matter
-    is taken node by node from a kd-tree (the engine's, :func:`ashfall.neighbours.build_tree`)
-    as point masses with quadrupoles about the centre of mass: multipole order 2, the
-    monopole, no dipole (zero about the centre of mass), and the traceless quadrupole.
-    ``opening_angle = 0`` opens every node: the direct sum, the oracle of the tests.
+    the two kernels' (symmetrised as in Phantom), and the correction for the softening
+    lengths' dependence on position, zeta/Omega (their sec. 3; docs/gravity.md G4, G5).
+    Farther matter is taken node by node from a kd-tree (the engine's,
+    :func:`ashfall.neighbours.build_tree`) as point masses with quadrupoles about the
+    centre of mass: multipole order 2 (the monopole; no dipole, zero about the centre of
+    mass; the traceless quadrupole). ``opening_angle = 0`` opens every node: the direct
+    sum, the oracle of the tests.
 
     On block steps the node moments are rebuilt each evaluation from every particle's
     current (drifted) positions and masses, and the walk runs for ``derivs.active``;
@@ -168,6 +172,11 @@ class Gravity(PhysicsModule):
             quad,
             hmax,
         )
+        # walk the particles in tree order: neighbouring walks then read the same nodes and
+        # leaves while they are in cache (each particle still writes its own row only)
+        position = np.empty(state.n, dtype=np.int64)
+        position[perm] = np.arange(state.n, dtype=np.int64)
+        walk_order = active[np.argsort(position[active], kind="stable")]
         _kernels.walk_kernel(
             state.x,
             state.m,
@@ -192,7 +201,7 @@ class Gravity(PhysicsModule):
             hmax,
             float(self.params.opening_angle),
             self.G,
-            active,
+            walk_order,
             accel,
             phi,
         )
