@@ -258,3 +258,21 @@ def test_snapshot_and_log(tmp_path):
     log = (tmp_path / "conserved.log").read_text()
     header = [line for line in log.splitlines() if "E_grav" in line]
     assert header, "the conservation log has no E_grav column"
+
+
+@pytest.mark.parametrize("timestepping", ["global", "individual"])
+def test_restart_is_bitwise(tmp_path, timestepping):
+    """zeta/Omega of the inactive particles travels in the snapshot: a restart in the middle
+    of a block step reproduces the uninterrupted run."""
+    from ashfall import api
+    from ashfall.io.snapshot import load, snapshots
+
+    full, resumed = tmp_path / "full", tmp_path / "resumed"
+    params = {"n": 300, "tmax": 0.6, "dtout": 0.1, "timestepping": timestepping}
+    api.run("plummer", full, progress=False, **params)
+    paths = snapshots(full)
+    api.run("plummer", resumed, restart=paths[3])
+    a, b = load(paths[-1]), load(snapshots(resumed)[-1])
+    assert a.time == b.time
+    for name in ("position", "velocity", "potential", "gravitational_acceleration"):
+        np.testing.assert_array_equal(a[name], b[name], err_msg=name)
