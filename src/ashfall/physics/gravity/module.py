@@ -37,9 +37,9 @@ ACCELERATION = FieldSpec(
 ZETA = FieldSpec(
     "gravity_zeta",
     1,
-    {"L": 2, "t": -2},
+    {"L": 2},
     "gravity",
-    "Softening correction zeta/Omega, (dh/drho) sum_b m_b dphi/dh / Omega (G = 1)",
+    "Softening correction zeta/Omega = (dh/drho) sum_b m_b dphi_ab/dh / Omega, without G",
 )
 
 
