@@ -688,6 +688,7 @@ def local_update_kernel(
     a_rad,
     c,
     dt,
+    dt_exchange,
     exchange,
     mask,
     xi_new,
@@ -699,6 +700,11 @@ def local_update_kernel(
     enters through ``sum_e`` and ``sum_w``; a positive work coefficient (expansion) is taken
     implicitly, a negative one (compression, a source) from the current iterate, which keeps
     every term of the update non-negative. Unmasked particles keep their iterate.
+
+    ``dt`` multiplies the diffusion sums and the work term, ``dt_exchange[a]`` (an array) the
+    exchange of particle a: both are the step on global steps; on block steps the sums and
+    the work come scaled by each pair's and each particle's own step (``dt`` = 1) and a
+    partner's exchange step is 0.
     """
     cv4 = cv * cv * cv * cv
     for a in prange(rho.shape[0]):
@@ -713,7 +719,7 @@ def local_update_kernel(
             chi += dt * w_a
         else:
             source -= dt * w_a * xi_iter[a]
-        beta = dt * c * kappa_p[a] * rho[a] if exchange else 0.0
+        beta = dt_exchange[a] * c * kappa_p[a] * rho[a] if exchange else 0.0
         q = a_rad / (cv4 * rho[a])
         u1, xi1, _ = solve_local_implicit(source, chi, beta, u_old[a], q)
         xi_new[a] = xi1
@@ -735,6 +741,7 @@ def residual_kernel(
     a_rad,
     c,
     dt,
+    dt_exchange,
     exchange,
     mask,
     xi_cons,
@@ -761,7 +768,7 @@ def residual_kernel(
         res = abs(value - xi_a) / max(abs(xi_a), 1e-300)
         if exchange:
             x_rate = exchange_rate(c, kappa_p[a], rho[a], xi_a, u_a, a_rad, cv)
-            res_u = abs(du - dt * x_rate) / max(abs(u_a), 1e-300)
+            res_u = abs(du - dt_exchange[a] * x_rate) / max(abs(u_a), 1e-300)
             if res_u > res:
                 res = res_u
         residual[a] = res
@@ -780,7 +787,7 @@ def chebyshev_kernel(
     cv,
     a_rad,
     c,
-    dt,
+    dt_exchange,
     exchange,
     u_jacobi,
 ):
@@ -802,7 +809,7 @@ def chebyshev_kernel(
         xi = max(xi, 0.1 * xi_jacobi[a])
         xi_jacobi[a] = xi
         if exchange:
-            beta = dt * c * kappa_p[a] * rho[a]
+            beta = dt_exchange[a] * c * kappa_p[a] * rho[a]
             u_jacobi[a] = gas_energy_implicit(xi, beta, u_old[a], a_rad / (cv4 * rho[a]))
 
 
@@ -1157,6 +1164,7 @@ def subcycle_driver(
                 a_rad,
                 c,
                 tau,
+                np.full(n, tau),
                 True,
                 active,
                 xi_new,
@@ -1190,6 +1198,7 @@ def linear_system_kernel(
     a_rad,
     c,
     dt,
+    dt_exchange,
     exchange,
     active,
     data,
@@ -1229,7 +1238,7 @@ def linear_system_kernel(
         else:
             source -= dt * w_a * xi_iter[a]
         if exchange:
-            beta = dt * c * kappa_p[a] * rho[a]
+            beta = dt_exchange[a] * c * kappa_p[a] * rho[a]
             q = a_rad / (cv4 * rho[a])
             u_k = u_iter[a]
             slope = 4.0 * beta * q * u_k * u_k * u_k
@@ -1242,7 +1251,7 @@ def linear_system_kernel(
 
 
 @njit(parallel=True, cache=True)
-def gas_update_kernel(xi, u_old, rho, kappa_p, cv, a_rad, c, dt, active, u_out):
+def gas_update_kernel(xi, u_old, rho, kappa_p, cv, a_rad, c, dt_exchange, active, u_out):
     """u of every gas particle from its own backward-Euler gas equation
     u = u0 + beta (xi - q u^4) for given xi (docs/radiation.md eq. 15;
     :func:`~ashfall.physics.radiation.formulas.gas_energy_implicit`)."""
@@ -1250,7 +1259,7 @@ def gas_update_kernel(xi, u_old, rho, kappa_p, cv, a_rad, c, dt, active, u_out):
     for a in prange(rho.shape[0]):
         if active[a] == 0:
             continue
-        beta = dt * c * kappa_p[a] * rho[a]
+        beta = dt_exchange[a] * c * kappa_p[a] * rho[a]
         u_out[a] = gas_energy_implicit(xi[a], beta, u_old[a], a_rad / (cv4 * rho[a]))
 
 
@@ -1300,3 +1309,22 @@ def cached_velocity_gradient_kernel(v, cache_start, cache_end, cache_b, grad_vec
         dvdx[a, 6] = d20
         dvdx[a, 7] = d21
         dvdx[a, 8] = d22
+
+
+@njit(parallel=True, cache=True)
+def pair_step_kernel(cache_start, cache_end, cache_b, stepping, dt, geometry, out):
+    """The pair geometry of the split update on block steps (docs/timesteps.md), each pair
+    over its own step: out_k = min(dt_a, dt_b) g_ab for a pair with a stepping member
+    (``stepping``, uint8), 0 for a pair of two non-stepping particles (left alone). A pair's
+    two slots get the same factor, so m_a w_ab dt_ab stays symmetric and the pair's exchange
+    of radiation energy antisymmetric (Whitehouse, Bate & Monaghan 2005, eq. 22, with dt_ab
+    in place of the global dt)."""
+    for a in prange(cache_start.shape[0] - 1):
+        dt_a = dt[a]
+        own = stepping[a]
+        for k in range(cache_start[a], cache_end[a]):
+            b = cache_b[k]
+            if own == 0 and stepping[b] == 0:
+                out[k] = 0.0
+            else:
+                out[k] = geometry[k] * min(dt_a, dt[b])

@@ -233,12 +233,52 @@ class Radiation(PhysicsModule):
     without sub-cycling), radiation_flux, opacity, planck_opacity, flux_limiter and
     eddington_factor. Reads hydro's pressure and sound_speed, so it requires hydro; its
     ``gamma`` must equal hydro's (checked on every step).
+
+    On block steps (docs/timesteps.md):
+
+    * halo: the neighbour loops (grad E, grad v, D_b, the pair weights, the force) read
+      position, velocity, mass, density, smoothing_length, omega, radiation_energy, opacity
+      and flux_limiter of the neighbours (``halo_fields``);
+    * ``prepare`` computes the opacities of every particle (at its predicted u);
+      ``compute_derivatives`` evaluates grad E, the limiter, the flux and D, the leapfrog's
+      d xi/dt, the radiation force and signal speed of the active particles only. An
+      inactive neighbour enters with its predicted xi and rho, the opacity of its predicted
+      u and the lambda of its last evaluation (D_b = c lambda_b / (kappa_b rho_b)); nothing
+      of an inactive particle is written;
+    * criterion (``timestep_particles``): explicit, dt_rad = zeta h^2 / D per particle; sts
+      with a fixed ``sts_substeps``, one cycle on the particle's own Gershgorin row bound;
+      implicit, and sts with stages chosen per super-step, none;
+    * split updates (``implicit_update`` with ``stepping``, after the closing kicks): the
+      unknowns are the xi (and u) of the stepping gas particles and of their partners,
+      coupled by the pairs with a stepping member, each over its own step
+      dt_ab = min(dt_a, dt_b) (pairs of two partners are not coupled: a partner's equation
+      holds only its pairs with stepping particles). Implicit: backward Euler,
+      xi_a - xi_a^old = sum_b dt_ab w_ab (E_b - E_a) - dt_a W_a xi_a + exchange, by the same
+      Jacobi (or direct) solver with dt_ab in the pair geometry, and written in conservative
+      form, so gas + radiation energy is conserved to round-off. Sts: super-steps of the
+      same scaled operator over a unit of pseudo-time (:meth:`_sts`). The work term and the
+      gas-radiation exchange act on the stepping particles only, over their own steps; a
+      partner's xi takes the other half of each of its pairs' exchanges (its u is
+      unchanged). The sub-cycled explicit integrator (``subcycle``) runs on global steps
+      only and stops a block-step run at its first split update.
     """
 
     Params = RadiationParams
     # its sums run over the particle's own phase
     other_phase_rows = ()
     requires = ("hydro",)
+    block_steps = True
+    halo_fields = (
+        "position",
+        "velocity",
+        "mass",
+        "density",
+        "smoothing_length",
+        "omega",
+        "radiation_energy",
+        "opacity",
+        "flux_limiter",
+    )
 
     def __init__(self, params: RadiationParams, *, ndim, kernel, units):
         super().__init__(params, ndim=ndim, kernel=kernel, units=units)
@@ -260,6 +300,10 @@ class Radiation(PhysicsModule):
         # 1e5 particles) cost more in page faults than the pass that fills them
         self._buffers = {}
         self._sts_dt_exp = math.inf  # sts: explicit limit of the operator, set with the derivatives
+        # sts: each particle's Gershgorin row bound of that operator (its criterion on block
+        # steps), kept for the rows of the last evaluation
+        self._sts_bound = np.zeros(0)
+        self._sts_bound_rows = np.zeros(0)
 
     # --- fields -----------------------------------------------------------------------------
     def _xi_spec(self):
@@ -580,10 +624,18 @@ class Radiation(PhysicsModule):
 
     def _exchange(self, state, dt, active):
         """Gas-radiation exchange alone over dt, per particle by backward Euler
-        (docs/radiation.md eq. 15 without diffusion; Phantom's update_radenergy)."""
-        if not self.params.exchange or dt <= 0.0:
+        (docs/radiation.md eq. 15 without diffusion; Phantom's update_radenergy). ``dt`` is
+        one step, or (block steps) an array of each particle's own."""
+        if not self.params.exchange:
             return
         n = state.n
+        if np.ndim(dt) == 0:
+            if dt <= 0.0:
+                return
+            dt_x = np.full(n, dt)
+        else:
+            dt_x = np.asarray(dt, dtype=np.float64)
+            dt = 1.0  # multiplies the (zero) diffusion sums only
         xi = state["radiation_energy"]
         zeros = np.zeros(n)
         xi_new = np.empty(n)
@@ -602,6 +654,7 @@ class Radiation(PhysicsModule):
             self.a_rad,
             self.c,
             dt,
+            dt_x,
             True,
             active,
             xi_new,
@@ -609,6 +662,36 @@ class Radiation(PhysicsModule):
         )
         xi[:] = xi_new
         state.u[:] = u_new
+
+    def _block_operator(self, state, nbrs, stepping, dt):
+        """What a split update on block steps acts on (docs/timesteps.md; the contract of
+        :meth:`ashfall.physics.base.PhysicsModule.implicit_update`): (touched, unknown,
+        dt_exchange, stepping, dt) with ``touched`` (uint8) the stepping particles and their
+        partners (the particles with a row in ``nbrs``), ``unknown`` the gas among them (the
+        unknowns of the solve), ``dt_exchange`` each stepping gas particle's own step (0 for
+        every other: the exchange and the work term are per particle), ``stepping`` as uint8
+        and ``dt`` each particle's step as float64 (the pair steps min(dt_a, dt_b) come from
+        it, :meth:`_block_cache`)."""
+        stepping = np.asarray(stepping, dtype=np.bool_)
+        dt = np.ascontiguousarray(dt, dtype=np.float64)
+        gas = self._active(state) == 1
+        rows = np.diff(nbrs.indptr) > 0
+        touched = (stepping | rows).astype(np.uint8)
+        unknown = (touched == 1) & gas
+        dt_exchange = np.where(stepping & gas, dt, 0.0)
+        return touched, unknown.astype(np.uint8), dt_exchange, stepping.astype(np.uint8), dt
+
+    @staticmethod
+    def _block_cache(cache, block):
+        """The pair cache with each pair's geometry times its own step min(dt_a, dt_b), and
+        zero for a pair of two non-stepping particles (:func:`._kernels.pair_step_kernel`):
+        the sweeps then run with dt = 1."""
+        cache_start, cache_end, cache_b, grad_vec, geometry = cache
+        scaled = np.zeros(geometry.shape[0])
+        _kernels.pair_step_kernel(
+            cache_start, cache_end, cache_b, block[3], block[4], geometry, scaled
+        )
+        return cache_start, cache_end, cache_b, grad_vec, scaled
 
     def _check_gamma(self, state):
         """hydro's pressure must be (gamma - 1) rho u with this module's gamma, or T = u/c_v
@@ -635,6 +718,10 @@ class Radiation(PhysicsModule):
         geo = self._geometry(state, nbrs)
         xi = state["radiation_energy"]
         self._held_cache = None
+        n = state.n
+        if derivs.active is not None and derivs.active.shape[0] < n:
+            self._block_derivatives(state, nbrs, box, derivs, geo, xi)
+            return
         if self.params.integrator == "implicit":
             # positions, h, rho and Omega stay as they are until the implicit solve at the end
             # of the step: build its pair cache here, with grad E for the force in the same
@@ -688,6 +775,9 @@ class Radiation(PhysicsModule):
             np.maximum(derivs.signal_speed, vwave, out=derivs.signal_speed)
         if self.params.integrator == "sts":
             self._sts_dt_exp = self._sts_explicit_limit(state, nbrs, box, geo, diff_coef, work)
+            if self._sts_bound.shape[0] != n:
+                self._sts_bound = np.zeros(n)
+            self._sts_bound[:] = self._sts_bound_rows
         if self.leapfrog:
             rate = np.zeros(state.n)
             cache_start, cache_end, cache_b, geometry = rate_cache
@@ -704,6 +794,120 @@ class Radiation(PhysicsModule):
                 rate,
             )
             derivs.rate(RADIATION_ENERGY.name, (state.n,))[:] += rate
+
+    def _block_derivatives(self, state, nbrs, box, derivs, geo, xi):
+        """compute_derivatives on block steps, for the rows of ``derivs.active`` only.
+
+        grad E, the limiter (lambda, f, the flux) and D of the active particles from their
+        whole rows; an inactive neighbour enters with its predicted xi (evolved by the
+        leapfrog) and rho, its opacity from ``prepare`` (its predicted u) and its lambda of
+        its last evaluation, D_b = c lambda_b / (kappa_b rho_b). The leapfrog's rate, the
+        radiation force and signal speed, and (sts) the rows of the Gershgorin bound go to
+        the active rows; the operator-split integrators solve in ``implicit_update``."""
+        p = self.params
+        n = state.n
+        rows = np.zeros(n, dtype=np.uint8)
+        rows[derivs.active] = 1
+        gas = self._active(state)
+        active = rows & gas
+        want_dvdx = self.leapfrog and p.radiation_pressure
+        grad_e = np.zeros((n, 3))
+        dvdx = np.zeros((n, 9))
+        diff_coef = self.c * state["flux_limiter"] / (state["opacity"] * state.rho)
+        work = np.zeros(n)
+        if self.leapfrog:
+            slots = nbrs.indices.shape[0]
+            cache_end = self._buffer("cache_end", (n,), np.int64)
+            cache_b = self._buffer("cache_b", (slots,), np.int32)
+            geometry = self._buffer("geometry", (slots,))
+            _kernels.explicit_pass_kernel(
+                self._pair_inputs(state, geo, xi),
+                state.phase(),
+                nbrs.indptr,
+                nbrs.same_end,
+                nbrs.indices,
+                box.period_array(),
+                self.kernel.kid,
+                self.ndim,
+                want_dvdx,
+                grad_e,
+                dvdx,
+                cache_end,
+                cache_b,
+                geometry,
+            )
+        else:
+            self._gradients(state, nbrs, box, geo, xi, rows, False, grad_e, dvdx)
+        self._limiter(state, xi, grad_e, dvdx, rows, diff_coef, work)
+        if p.radiation_pressure:
+            h_inv, grad_norm = geo
+            _kernels.force_kernel(
+                state.x,
+                state.m,
+                state.rho,
+                state.omega,
+                xi,
+                state["flux_limiter"],
+                grad_e,
+                h_inv,
+                grad_norm,
+                state.phase(),
+                nbrs.indptr,
+                nbrs.indices,
+                box.period_array(),
+                self.kernel.kid,
+                self.ndim,
+                active,
+                derivs.a,
+            )
+            idx = derivs.active
+            vwave = np.sqrt(state["sound_speed"][idx] ** 2 + (4.0 / 9.0) * np.maximum(xi[idx], 0.0))
+            derivs.signal_speed[idx] = np.maximum(derivs.signal_speed[idx], vwave)
+        if p.integrator == "sts":
+            self._sts_explicit_limit(state, nbrs, box, geo, diff_coef, work, active)
+            if self._sts_bound.shape[0] != n:
+                self._sts_bound = np.zeros(n)
+            self._sts_bound[derivs.active] = self._sts_bound_rows[derivs.active]
+        if self.leapfrog:
+            rate = np.zeros(n)
+            _kernels.cached_rate_kernel(
+                state.rho,
+                xi,
+                diff_coef,
+                work,
+                nbrs.indptr,
+                cache_end,
+                cache_b,
+                geometry,
+                active,
+                rate,
+            )
+            derivs.rate(RADIATION_ENERGY.name, (n,))[derivs.active] += rate[derivs.active]
+
+    def timestep_particles(self, state, derivs, idx):
+        """The radiation criterion of the particles ``idx`` on block steps: the leapfrog's
+        dt_rad = zeta h^2 / D (docs/radiation.md eq. 13) per particle; sts with a fixed
+        ``sts_substeps``, one cycle of them on each particle's own Gershgorin bound,
+        2 / (abs(B_a + W_a) + sum_b w_ab rho_b), from its last evaluation; none (inf) for
+        the implicit solver and for sts with the stages chosen per super-step. The minimum
+        over every particle is :meth:`timestep`."""
+        p = self.params
+        idx = np.asarray(idx, dtype=np.int64)
+        if self.leapfrog:
+            diff_coef = (
+                self.c * state["flux_limiter"][idx] / (state["opacity"][idx] * state.rho[idx])
+            )
+            out = np.empty(idx.shape[0])
+            _kernels.timestep_kernel(state.h[idx], diff_coef, p.zeta, self._active(state)[idx], out)
+            return out
+        if p.integrator == "sts" and p.sts_substeps > 0:
+            if self._sts_bound.shape[0] != state.n:
+                return None
+            bound = self._sts_bound[idx]
+            cycle = self._sts_cycle(p.sts_substeps)
+            with np.errstate(divide="ignore"):
+                return np.where(bound > 0.0, cycle * 2.0 / bound, np.inf)
+        return np.full(idx.shape[0], np.inf)
 
     def timestep(self, state, derivs):
         p = self.params
@@ -731,9 +935,26 @@ class Radiation(PhysicsModule):
         _kernels.timestep_kernel(state.h, diff_coef, self.params.zeta, self._active(state), out)
         return float(out.min()) if out.size else math.inf
 
-    def implicit_update(self, state, nbrs, box, dt):
+    def implicit_update(self, state, nbrs, box, dt, stepping=None):
         p = self.params
         active = self._active(state)
+        if stepping is not None:
+            self._held_cache = None
+            block = self._block_operator(state, nbrs, stepping, dt)
+            if p.integrator == "implicit":
+                self.last_solve = self._implicit(state, nbrs, box, None, active, block)
+            elif p.integrator == "sts":
+                self.last_solve = self._sts(state, nbrs, box, None, active, block)
+            elif p.subcycle:
+                raise ValueError(
+                    "radiation.subcycle = true runs on global steps only; with "
+                    "run.timestepping = 'individual' use radiation.integrator = explicit "
+                    "(the leapfrog), sts or implicit"
+                )
+            else:
+                self._exchange(state, block[2], block[3] & active)
+                self.last_solve = SolveReport("explicit")
+            return
         if p.integrator == "implicit":
             self.last_solve = self._implicit(state, nbrs, box, dt, active)
         elif p.integrator == "sts":
@@ -844,7 +1065,7 @@ class Radiation(PhysicsModule):
         )
         return SolveReport("subcycle", iterations=int(substeps))
 
-    def _sts(self, state, nbrs, box, dt, active):
+    def _sts(self, state, nbrs, box, dt, active, block=None):
         """Super time-stepping over dt: super-steps of RKL2 (Meyer, Balsara & Aslam 2014;
         docs/radiation.md eqs. 20-21, the default) or of the first-order Alexiades cycle of N
         forward-Euler substeps tau_j (Alexiades et al. 1996; Commercon et al. 2011; eqs.
@@ -856,27 +1077,76 @@ class Radiation(PhysicsModule):
         shortest of what is left of dt, one cycle of ``sts_substeps`` (when fixed) and the
         accuracy limit (eq. 25) ``sts_accuracy`` ||L xi|| / ||L^2 xi||, evaluated at the start
         of the step and never below one explicit limit; the super-steps left are made equal, so
-        that they end exactly at dt."""
+        that they end exactly at dt.
+
+        On block steps (``block``, :meth:`_block_operator`) the super-steps integrate the
+        operator of the stepping particles and their partners with each pair's weight times
+        its own step min(dt_a, dt_b) and the work term times the stepping particle's step
+        (none for partners), over a unit of pseudo-time: d xi_a/ds = sum_b dt_ab w_ab
+        (E_b - E_a) - dt_a W_a xi_a, s from 0 to 1. With one step for every particle this is
+        the global operator over dt; the explicit limit, the accuracy limit and the stages are
+        those of the scaled operator (in units of s). The exchange then acts on the stepping
+        particles over their own steps; every other particle is left alone.
+        """
         p = self.params
         geo = self._geometry(state, nbrs)
         xi = state["radiation_energy"]
-        _, _, diff_coef, work = self._evaluate(state, nbrs, box, geo, xi)
         n = state.n
-        dt_exp = self._sts_explicit_limit(state, nbrs, box, geo, diff_coef, work)
-        rkl2 = p.sts_scheme == "rkl2"
-        substeps = supersteps = stages_max = 0
-        limited_by = "step"
-        t_acc_min = math.inf
-        if dt_exp < math.inf and dt > 0.0:
-            rate0 = np.zeros(n)
-            scratch = np.zeros(n)
+        if block is None:
+            _, _, diff_coef, work = self._evaluate(state, nbrs, box, geo, xi)
+            dt_exp = self._sts_explicit_limit(state, nbrs, box, geo, diff_coef, work)
+            span = dt
 
             def rate_of(y, out):
                 self._rate(state, nbrs, box, geo, y, diff_coef, work, active, out)
 
+        else:
+            touched, active, dt_x = block[:3]
+            xi_before = xi.copy()
+            grad_e = np.zeros((n, 3))
+            dvdx = np.zeros((n, 9))
+            cache = self._block_cache(
+                self._pair_cache(state, nbrs, box, geo, xi, p.radiation_pressure, grad_e, dvdx),
+                block,
+            )
+            diff_coef = np.zeros(n)
+            work = np.zeros(n)
+            self._limiter(state, xi, grad_e, dvdx, touched, diff_coef, work)
+            work *= dt_x
+            sum_e = np.zeros(n)
+            sum_w = np.zeros(n)
+            self._cached_sums(state, cache, np.ones(n), diff_coef, active, sum_e, sum_w)
+            bound = np.abs(sum_w + work) + sum_e
+            lam_max = float(np.max(bound[active == 1])) if np.any(active) else 0.0
+            dt_exp = 2.0 / lam_max if lam_max > 0.0 else math.inf
+            span = 1.0
+            cache_start, cache_end, cache_b, _, geometry = cache
+
+            def rate_of(y, out):
+                _kernels.cached_rate_kernel(
+                    state.rho,
+                    y,
+                    diff_coef,
+                    work,
+                    cache_start,
+                    cache_end,
+                    cache_b,
+                    geometry,
+                    active,
+                    out,
+                )
+
+        rkl2 = p.sts_scheme == "rkl2"
+        substeps = supersteps = stages_max = 0
+        limited_by = "step"
+        t_acc_min = math.inf
+        if dt_exp < math.inf and span > 0.0:
+            rate0 = np.zeros(n)
+            scratch = np.zeros(n)
+
             fixed_cycle = self._sts_cycle(p.sts_substeps) * dt_exp if p.sts_substeps else math.inf
-            remaining = dt
-            while remaining > dt * 1e-12:
+            remaining = span
+            while remaining > span * 1e-12:
                 rate_of(xi, rate0)
                 substeps += 1
                 if p.sts_accuracy > 0.0 and supersteps == 0:
@@ -924,7 +1194,12 @@ class Radiation(PhysicsModule):
                 remaining -= step
                 supersteps += 1
                 stages_max = max(stages_max, n_sub)
-        self._exchange(state, dt, active)
+        if block is None:
+            self._exchange(state, dt, active)
+        else:
+            # the stages leave every particle with zero rate as it was to round-off only
+            xi[:] = np.where(active == 1, xi, xi_before)
+            self._exchange(state, dt_x, block[3] & active)
         if supersteps:
             logger.info(
                 "radiation sts (%s): %d super-steps over dt = %.3e (%.1f explicit limits), up "
@@ -932,8 +1207,8 @@ class Radiation(PhysicsModule):
                 "limits)",
                 p.sts_scheme,
                 supersteps,
-                dt,
-                dt / dt_exp,
+                span,
+                span / dt_exp,
                 stages_max,
                 substeps,
                 limited_by,
@@ -965,21 +1240,24 @@ class Radiation(PhysicsModule):
             return math.inf
         return num / den
 
-    def _sts_explicit_limit(self, state, nbrs, box, geo, diff_coef, work) -> float:
+    def _sts_explicit_limit(self, state, nbrs, box, geo, diff_coef, work, active=None) -> float:
         """The explicit stability limit of the frozen diffusion + work operator, 2 / lambda_max
         with lambda_max bounded by Gershgorin, max_a (abs(B_a + W_a) + sum_b w_ab rho_b)
         (within 4% of the largest eigenvalue on a 1D cubic-kernel lattice): the Delta t_exp of
         Alexiades et al. (1996) on which the substeps (docs/radiation.md eq. 18) are built."""
         n = state.n
-        active = self._active(state)
+        if active is None:
+            active = self._active(state)
         sum_e = np.zeros(n)
         sum_w = np.zeros(n)
         self._sums(state, nbrs, box, geo, np.ones(n), diff_coef, active, sum_e, sum_w)
         bound = np.abs(sum_w + work) + sum_e
+        # per particle, for its criterion on block steps (:meth:`timestep_particles`)
+        self._sts_bound_rows = np.where(active == 1, bound, 0.0)
         lam_max = float(np.max(bound[active == 1])) if np.any(active) else 0.0
         return 2.0 / lam_max if lam_max > 0.0 else math.inf
 
-    def _implicit(self, state, nbrs, box, dt, active):
+    def _implicit(self, state, nbrs, box, dt, active, block=None):
         """Backward Euler on (xi, u) together (Whitehouse, Bate & Monaghan 2005), iterated
         in gather form until every particle's residual is below ``tol``.
 
@@ -992,20 +1270,36 @@ class Radiation(PhysicsModule):
         are re-evaluated in the next sweep. The converged state is written in conservative
         form (docs/radiation.md eq. 16): total energy is conserved to round-off, and the
         correction to the iterate is at most ``tol`` by the convergence test.
+
+        ``block`` (block steps, :meth:`_block_operator`): the stepping particles and their
+        partners are the unknowns, each pair with a stepping member coupled over its own
+        step min(dt_a, dt_b) (folded into the pair geometry, so the sweeps run with dt = 1),
+        the work term and the exchange over each stepping particle's own step (none for
+        partners); every other particle is left alone.
         """
         p = self.params
         n = state.n
         geo = self._geometry(state)
+        if block is None:
+            dt_x = np.full(n, dt)
+            touched = np.ones(n, dtype=np.uint8)
+            work_scale = None
+        else:
+            touched, unknown, dt_x = block[:3]
+            active = unknown
+            work_scale = dt_x
+            dt = 1.0
         xi_old = state["radiation_energy"].copy()
         u_old = state.u.copy()
         xi_it = xi_old.copy()
         u_it = u_old.copy()
         xi_next = np.empty(n)
         u_next = np.empty(n)
-        ones = np.ones(n, dtype=np.uint8)
+        ones = touched
         grad_e = np.zeros((n, 3))
         dvdx = np.zeros((n, 9))
-        diff_coef = np.empty(n)
+        # block steps: the rows outside the unknowns see D_b only with a zero pair factor
+        diff_coef = np.empty(n) if block is None else np.zeros(n)
         work = np.zeros(n)
         sum_e = np.zeros(n)
         sum_w = np.zeros(n)
@@ -1017,7 +1311,7 @@ class Radiation(PhysicsModule):
         # factors from a per-pair cache, filled with the first gradients in one pass (or
         # taken from compute_derivatives when nothing it depends on has changed since)
         held, self._held_cache = self._held_cache, None
-        if held is not None and held.matches(state, nbrs):
+        if block is None and held is not None and held.matches(state, nbrs):
             cache = held.cache
             if np.array_equal(held.xi, xi_it):
                 grad_e[:] = held.grad_e
@@ -1031,6 +1325,8 @@ class Radiation(PhysicsModule):
             cache = self._pair_cache(
                 state, nbrs, box, geo, xi_it, p.radiation_pressure, grad_e, dvdx, reuse=True
             )
+        if block is not None:
+            cache = self._block_cache(cache, block)
         updated = []
         converged = False
         iterations = 0
@@ -1044,6 +1340,9 @@ class Radiation(PhysicsModule):
             if iterations > 1:
                 self._cached_gradients(state, cache, xi_it, mask_grad, grad_e)
             self._limiter(state, xi_it, grad_e, dvdx, mask_grad, diff_coef, work)
+            if work_scale is not None:
+                # the work term over each stepping particle's own step, none for partners
+                work *= work_scale
             self._cached_sums(
                 state,
                 cache,
@@ -1068,7 +1367,7 @@ class Radiation(PhysicsModule):
                         self.cv,
                         self.a_rad,
                         self.c,
-                        dt,
+                        dt_x,
                         p.exchange,
                     ),
                 )
@@ -1082,6 +1381,7 @@ class Radiation(PhysicsModule):
                 sum_w,
                 work,
                 dt,
+                dt_x,
                 mask_sum,
                 xi_cons,
                 residual,
@@ -1109,6 +1409,7 @@ class Radiation(PhysicsModule):
                     work,
                     diff_coef,
                     dt,
+                    dt_x,
                     active,
                     xi_next,
                     u_next,
@@ -1116,7 +1417,7 @@ class Radiation(PhysicsModule):
                 unconverged[:] = active
                 xi_it, xi_next = xi_next, xi_it
                 u_it, u_next = u_next, u_it
-                mask_grad[:] = 1
+                mask_grad[:] = touched
                 mask_sum[:] = active
                 continue
             _kernels.local_update_kernel(
@@ -1133,6 +1434,7 @@ class Radiation(PhysicsModule):
                 self.a_rad,
                 self.c,
                 dt,
+                dt_x,
                 p.exchange,
                 unconverged,
                 xi_next,
@@ -1144,13 +1446,17 @@ class Radiation(PhysicsModule):
                 unconverged[:] = active
             xi_it, xi_next = xi_next, xi_it
             u_it, u_next = u_next, u_it
-            _kernels.spread_kernel(unconverged, nbrs.indptr, nbrs.indices, ones, mask_grad)
+            _kernels.spread_kernel(unconverged, nbrs.indptr, nbrs.indices, touched, mask_grad)
             _kernels.spread_kernel(mask_grad, nbrs.indptr, nbrs.indices, active, mask_sum)
         # converged particles take the conservative form; an unconverged one keeps its iterate
         # (its conservative value carries the whole residual)
         good = (active == 1) & (unconverged == 0) & (xi_cons >= 0.0)
         kept = int(np.count_nonzero((active == 1) & ~good))
         xi_final = np.where(good, xi_cons, xi_it)
+        if block is not None:
+            # what is not an unknown keeps its value exactly (the direct solve returns it to
+            # round-off)
+            xi_final = np.where(active == 1, xi_final, xi_old)
         state["radiation_energy"][:] = xi_final
         state.u[:] = u_it
         report = SolveReport(
@@ -1191,6 +1497,7 @@ class Radiation(PhysicsModule):
         work,
         diff_coef,
         dt,
+        dt_x,
         active,
         xi_next,
         u_next,
@@ -1226,6 +1533,7 @@ class Radiation(PhysicsModule):
             self.a_rad,
             self.c,
             dt,
+            dt_x,
             p.exchange,
             active,
             data,
@@ -1246,7 +1554,7 @@ class Radiation(PhysicsModule):
                 self.cv,
                 self.a_rad,
                 self.c,
-                dt,
+                dt_x,
                 active,
                 u_next,
             )
@@ -1262,7 +1570,7 @@ class Radiation(PhysicsModule):
         return float(min(out.max(), 1.0)) if n else 0.0
 
     def _residual(
-        self, state, xi_old, u_old, xi, u, sum_e, sum_w, work, dt, mask, xi_cons, residual
+        self, state, xi_old, u_old, xi, u, sum_e, sum_w, work, dt, dt_x, mask, xi_cons, residual
     ):
         _kernels.residual_kernel(
             xi_old,
@@ -1278,6 +1586,7 @@ class Radiation(PhysicsModule):
             self.a_rad,
             self.c,
             dt,
+            dt_x,
             self.params.exchange,
             mask,
             xi_cons,
