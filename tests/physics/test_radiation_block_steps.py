@@ -26,9 +26,10 @@ DECAY_TOL = {
 }
 #: Ours: the sine's gas is uniform, so every particle sits in one bin. The split integrators
 #: then take the global run's steps and solve the same equations (the pair steps all equal):
-#: the same result to round-off (measured 2.1e-14 and 1.4e-15 of xi0). The leapfrog's steps are the block's
-#: powers of two instead of the Courant step itself (320 steps instead of 270): its result
-#: differs by its own time error (measured 2.2e-7 of xi0, against an error of 7.1e-5).
+#: the same result to round-off (measured 2.1e-14 implicit, 1.4e-15 sts, of xi0). The
+#: leapfrog's steps are the block's powers of two instead of the Courant step itself (320
+#: steps instead of 270): its result differs by its own time error (measured 2.2e-7 of xi0,
+#: against an error of 7.1e-5).
 SAME_AS_GLOBAL = {"explicit": 2e-6, "implicit": 1e-12, "sts": 1e-12}
 
 #: The closed box of several bins: the sine set-up made optically thick (kappa rho c about
