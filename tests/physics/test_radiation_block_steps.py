@@ -5,6 +5,8 @@ block."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -14,7 +16,7 @@ from ashfall.config import resolve_config
 from ashfall.physics.radiation.formulas import heat_capacity, radiation_constant
 from ashfall.setups import radiation_diffusion
 from ashfall.simulation import Simulation
-from ashfall.validation.radiation import THRESHOLDS, radiation_module, simulation
+from ashfall.validation.radiation import THRESHOLDS, plateau_of, radiation_module, simulation
 
 #: problems.md §2.3 (Phantom): |xi - xi_exact| / xi0, the bars of the global-step runs
 #: (test_radiation.py's DECAY_TOL_EXPLICIT and DECAY_TOL_IMPLICIT; super time-stepping
@@ -183,6 +185,48 @@ def test_implicit_in_several_bins_conserves_energy():
     assert jump <= SPLIT_ENERGY_TOL
     assert abs(drift) <= BOX_ENERGY_TOL
     assert du <= BOX_U_TOL and dxi <= BOX_XI_TOL
+
+
+#: problems.md §2.6: plateau density and temperature within 2% of the adiabatic state
+#: (test_radiation.py's SHOCK_STATE_TOL), at its CI size (nx 60, half the time).
+SHOCK_STATE_TOL = THRESHOLDS["shock_state"]
+SHOCK = {"nx": 60, "tmax": 0.5, "opacity": 40.0, "inflow": False, "progress": False}
+#: Ours: the plateau on block steps against global steps (measured 2.1e-4 in compression,
+#: 6.5e-5 in temperature; block steps in bins 2-4, 2.75x fewer updates).
+SHOCK_AGREE_TOL = 5e-3
+
+
+def _shock(monkeypatch, timestepping):
+    """The radiative shock with fixed boundary reservoirs (``inflow = false``), to tmax.
+
+    Its inflow boundary is a hook after every global step, which the engine refuses with
+    block steps; with ``inflow = false`` the hook does nothing, so the set-up runs here as a
+    copy without it."""
+    shock = registry.setup("radiative_shock")
+    monkeypatch.setitem(registry._SETUPS, "radiative_shock", replace(shock, after_step=None))
+    sim = simulation("radiative_shock", timestepping=timestepping, **SHOCK)
+    sim.run(None)
+    return plateau_of(sim)
+
+
+def test_radiative_shock_on_block_steps(monkeypatch):
+    block = _shock(monkeypatch, "individual")
+    glob = _shock(monkeypatch, "global")
+    ad = block["states"]["adiabatic"]
+    err_rho = abs(block["compression"] / ad.compression - 1.0)
+    err_t = abs(block["temperature"] / ad.temperature - 1.0)
+    d_rho = abs(block["compression"] / glob["compression"] - 1.0)
+    d_t = abs(block["temperature"] / glob["temperature"] - 1.0)
+    sim_b, sim_g = block["sim"], glob["sim"]
+    print(
+        f"shock kappa=40 on block steps: bins {np.unique(sim_b.clock.bins)}, "
+        f"{sim_b.total_updates} updates against {sim_g.total_updates} on global steps; "
+        f"rho2/rho1 {block['compression']:.3f}, T2 {block['temperature']:.0f} K: errors "
+        f"{err_rho:.3f}, {err_t:.3f} (<= {SHOCK_STATE_TOL}); against global steps "
+        f"{d_rho:.1e}, {d_t:.1e} (<= {SHOCK_AGREE_TOL})"
+    )
+    assert err_rho <= SHOCK_STATE_TOL and err_t <= SHOCK_STATE_TOL
+    assert d_rho <= SHOCK_AGREE_TOL and d_t <= SHOCK_AGREE_TOL
 
 
 def _assert_same(path_a, path_b):

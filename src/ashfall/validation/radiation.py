@@ -342,11 +342,8 @@ def shock_plateau(opacity, nx, tmax, **params):
         profile ``x``, ``compression_profile``, ``temperature_profile``, the exact states
         ``states``, and ``sim``, ``wall`` [s], ``iterations`` (per step).
     """
-    from ashfall.setups import radiative_shock
-
     sim = simulation("radiative_shock", nx=nx, opacity=opacity, tmax=tmax, **params)
     rad = radiation_module(sim)
-    p = sim.config.sections["setup"]
     iterations = []
     t0 = time.perf_counter()
     with warnings.catch_warnings(record=True) as caught:
@@ -357,6 +354,15 @@ def shock_plateau(opacity, nx, tmax, **params):
             sim.dt = sim.timestep()
             iterations.append(rad.last_solve.iterations)
     wall = time.perf_counter() - t0
+    return {**plateau_of(sim), "wall": wall, "iterations": iterations, "warnings": len(caught)}
+
+
+def plateau_of(sim) -> dict:
+    """The post-shock plateau of a radiative-shock run at its current time (what
+    :func:`shock_plateau` measures; its keys but ``wall``, ``iterations`` and ``warnings``)."""
+    from ashfall.setups import radiative_shock
+
+    rad = radiation_module(sim)
     s = sim.state
     p = sim.config.sections["setup"]
     gas = (s.ptype == GAS) & (s.x[:, 0] > 0.0)
@@ -379,9 +385,6 @@ def shock_plateau(opacity, nx, tmax, **params):
         "states": ref["states"],
         "exact": ref,
         "sim": sim,
-        "wall": wall,
-        "iterations": iterations,
-        "warnings": len(caught),
     }
 
 
