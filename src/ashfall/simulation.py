@@ -154,17 +154,16 @@ class Simulation:
             self._load_restart(restart)
 
     def _check_block_steps(self) -> None:
-        """Refuse individual steps, before any work, for what runs on global steps only."""
-        slow = [m.name for m in self.modules if not type(m).block_steps]
+        """Refuse individual steps, before any work, for what runs on global steps only (a
+        module may say so for some of its options: ``block_steps`` is read per instance)."""
+        slow = [m.name for m in self.modules if not m.block_steps]
         if slow:
+            reasons = [getattr(m, "global_steps_reason", "") for m in self.modules]
+            why = "; ".join(r for r in reasons if r)
             raise ValueError(
                 f"run.timestepping = 'individual': module(s) {', '.join(slow)} run on "
-                "global steps only; set run.timestepping = 'global'"
-            )
-        if self.setup.after_step is not None:
-            raise ValueError(
-                f"run.timestepping = 'individual': setup {self.config.setup_name!r} applies a "
-                "boundary condition after every global step; set run.timestepping = 'global'"
+                f"global steps only{' (' + why + ')' if why else ''}; set "
+                "run.timestepping = 'global'"
             )
 
     # --- one evaluation of every derivative --------------------------------------------
@@ -586,6 +585,29 @@ class Simulation:
         else:
             self._start_steps(active, everyone=False, split=split)
         self.timings["integrate"] += _time.perf_counter() - t0
+        if self.setup.after_step is not None:
+            self._boundary_on_block_steps()
+
+    def _boundary_on_block_steps(self) -> None:
+        """The setup's boundary condition (``Setup.after_step``) after every substep. The
+        particles it turns from boundary into gas (inflow) have no step yet: their
+        derivatives are evaluated at the present state and they start a step now, in the bin
+        their criteria and the limiter give (at a block's end, at the next block's start)."""
+        state = self.state
+        before = state.ptype.copy()
+        if self.setup.after_step(self.config.sections["setup"], state) == 0:
+            return
+        admitted = np.flatnonzero(state.ptype != before).astype(np.int64)
+        if admitted.shape[0] == 0:
+            return
+        updates = self.updates
+        # a boundary particle's last step does not bound its first as gas
+        self.clock.dt_step[admitted] = 0.0
+        self.compute_derivatives(admitted)
+        self.updates += updates
+        self._particle_criteria(admitted)
+        if self.clock.in_block:
+            self._start_steps(admitted, everyone=False)
 
     # --- the step ------------------------------------------------------------------------
     def step(self, dt: float) -> None:

@@ -163,8 +163,15 @@ def test_refusals_before_work():
         resolve_config("sedov", limiter_factor=3)
     with pytest.raises(ValueError, match="timestepping"):
         resolve_config("sedov", timestepping="adaptive")
-    with pytest.raises(ValueError, match="global steps only"):
-        Simulation(resolve_config("radiation_pulse", timestepping="individual", progress=False))
+    with pytest.raises(ValueError, match="radiation run on global steps only.*subcycle"):
+        Simulation(
+            resolve_config(
+                "radiation_diffusion",
+                timestepping="individual",
+                progress=False,
+                **{"radiation.subcycle": True},
+            )
+        )
 
 
 def test_log_holds_updates_and_bins(tmp_path):

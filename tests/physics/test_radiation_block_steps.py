@@ -5,8 +5,6 @@ block."""
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 import pytest
 
@@ -190,28 +188,23 @@ def test_implicit_in_several_bins_conserves_energy():
 #: problems.md §2.6: plateau density and temperature within 2% of the adiabatic state
 #: (test_radiation.py's SHOCK_STATE_TOL), at its CI size (nx 60, half the time).
 SHOCK_STATE_TOL = THRESHOLDS["shock_state"]
-SHOCK = {"nx": 60, "tmax": 0.5, "opacity": 40.0, "inflow": False, "progress": False}
+SHOCK = {"nx": 60, "tmax": 0.5, "opacity": 40.0, "progress": False}
 #: Ours: the plateau on block steps against global steps (measured 2.1e-4 in compression,
-#: 6.5e-5 in temperature; block steps in bins 2-4, 2.75x fewer updates).
+#: 6.7e-5 in temperature; block steps in bins 2-4, 3.0x fewer updates).
 SHOCK_AGREE_TOL = 5e-3
 
 
-def _shock(monkeypatch, timestepping):
-    """The radiative shock with fixed boundary reservoirs (``inflow = false``), to tmax.
-
-    Its inflow boundary is a hook after every global step, which the engine refuses with
-    block steps; with ``inflow = false`` the hook does nothing, so the set-up runs here as a
-    copy without it."""
-    shock = registry.setup("radiative_shock")
-    monkeypatch.setitem(registry._SETUPS, "radiative_shock", replace(shock, after_step=None))
+def _shock(timestepping):
+    """The radiative shock to tmax, with its inflow boundary (the boundary particles that
+    cross into the domain become gas: after every step, or every substep on block steps)."""
     sim = simulation("radiative_shock", timestepping=timestepping, **SHOCK)
     sim.run(None)
     return plateau_of(sim)
 
 
-def test_radiative_shock_on_block_steps(monkeypatch):
-    block = _shock(monkeypatch, "individual")
-    glob = _shock(monkeypatch, "global")
+def test_radiative_shock_on_block_steps():
+    block = _shock("individual")
+    glob = _shock("global")
     ad = block["states"]["adiabatic"]
     err_rho = abs(block["compression"] / ad.compression - 1.0)
     err_t = abs(block["temperature"] / ad.temperature - 1.0)
@@ -272,9 +265,8 @@ def test_restart_bitwise_inside_a_block(tmp_path, integrator):
     _assert_same(ashfall.snapshots(full)[-1], ashfall.snapshots(again)[-1])
 
 
-def test_subcycled_explicit_stops_on_block_steps():
-    sim = simulation(
-        "radiation_diffusion", nx=16, timestepping="individual", **{"radiation.subcycle": True}
-    )
-    with pytest.raises(ValueError, match="subcycle"):
-        sim.substep()
+def test_subcycled_explicit_refused_on_block_steps_before_work():
+    with pytest.raises(ValueError, match="global steps only.*subcycle"):
+        simulation(
+            "radiation_diffusion", nx=16, timestepping="individual", **{"radiation.subcycle": True}
+        )

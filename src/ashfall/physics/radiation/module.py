@@ -260,7 +260,7 @@ class Radiation(PhysicsModule):
       gas-radiation exchange act on the stepping particles only, over their own steps; a
       partner's xi takes the other half of each of its pairs' exchanges (its u is
       unchanged). The sub-cycled explicit integrator (``subcycle``) runs on global steps
-      only and stops a block-step run at its first split update.
+      only: a run with it refuses individual steps before any work.
     """
 
     Params = RadiationParams
@@ -289,6 +289,13 @@ class Radiation(PhysicsModule):
         self.opacity_model = OPACITY_IDS[p.opacity_model]
         self.opacity_constants = opacity_constants(p, units)
         self.leapfrog = p.integrator == "explicit" and not p.subcycle
+        if p.subcycle:
+            # the sub-cycles advance every particle over one global step
+            self.block_steps = False
+            self.global_steps_reason = (
+                "radiation.subcycle = true; use radiation.integrator = explicit with "
+                "subcycle = false (the leapfrog), sts or implicit"
+            )
         if p.integrator == "sts" and p.sts_scheme == "rkl2" and p.sts_substeps == 1:
             raise ValueError(
                 "radiation.sts_substeps = 1 is not allowed with radiation.sts_scheme = rkl2: "
@@ -945,12 +952,6 @@ class Radiation(PhysicsModule):
                 self.last_solve = self._implicit(state, nbrs, box, None, active, block)
             elif p.integrator == "sts":
                 self.last_solve = self._sts(state, nbrs, box, None, active, block)
-            elif p.subcycle:
-                raise ValueError(
-                    "radiation.subcycle = true runs on global steps only; with "
-                    "run.timestepping = 'individual' use radiation.integrator = explicit "
-                    "(the leapfrog), sts or implicit"
-                )
             else:
                 self._exchange(state, block[2], block[3] & active)
                 self.last_solve = SolveReport("explicit")
