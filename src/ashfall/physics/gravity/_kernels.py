@@ -4,14 +4,15 @@ Softening with the cubic spline (M4) kernel, support 2h, in 3D: Price & Monaghan
 MNRAS 374, 1347), appendix A; docs/gravity.md eqs. G1-G3. The node moments
 are built bottom-up on the engine's kd-tree (:mod:`ashfall.neighbours.tree`): mass, centre of
 mass and the traceless quadrupole about it (docs/gravity.md eq. G6). The walk is the tree's
-stackless preorder walk (``node_next``), in gather form: each active particle writes only its
-own row.
+stackless preorder walk (``node_next``), once per leaf that holds an active particle (a group
+walk, Barnes 1990): it builds the leaf's interaction list, which is then summed for each of
+the leaf's active particles, in gather form: each leaf writes only its own particles' rows.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, prange
+from numba import get_num_threads, njit, prange
 
 #: support radius of the softening kernel in units of h (cubic spline)
 SOFTENING_RADIUS = 2.0
@@ -222,13 +223,386 @@ def node_moments(
         _merge_moments(above[k], node_left, node_right, mass, com, quad, hmax)
 
 
+#: fields of a gathered far node: mass, centre of mass (3), quadrupole (6)
+_NODE_FIELDS = 10
+#: fields of a gathered Newtonian particle: position (3), mass
+_FAR_FIELDS = 4
+#: fields of a gathered softened particle: position (3), mass, h, zeta/Omega, phase, position
+#: in tree order (to skip the particle itself)
+_NEAR_FIELDS = 8
+#: fields of a gathered particle of a far node whose softening sphere reaches the leaf:
+#: position (3), mass, h, zeta/Omega, phase
+_REACH_FIELDS = 7
+
+
+@njit(inline="always", cache=True)
+def _gap2(lo_a, hi_a, lo_b, hi_b):
+    """Squared distance between the boxes [lo_a, hi_a] and [lo_b, hi_b] (0 if they touch)."""
+    s = 0.0
+    for k in range(3):
+        g = max(lo_b[k] - hi_a[k], 0.0, lo_a[k] - hi_b[k])
+        s += g * g
+    return s
+
+
+@njit(inline="always", cache=True)
+def _classify(leaf, node, node_lo, node_hi, reach_lo, reach_hi, node_left, com, hmax, theta):
+    """How the group walk of ``leaf`` takes ``node``: 0 open, 1 far node (multipoles), 2 leaf
+    whose particles are sorted one by one (:func:`_interaction_list`).
+
+    Accepted as a whole (Barnes & Hut 1986 for a group, Barnes 1990) if s + theta delta <
+    theta d, with s the node's largest side, delta the offset of its centre of mass from its
+    box centre (Barnes 1994) and d the distance from the centre of mass to the *nearest point
+    of the leaf's box*, so that every particle of the leaf passes the per-particle test; and if
+    the node's box is at least 2 h_max,leaf from the leaf's box, so that the leaf's own
+    softening spheres miss it (r >= 2 h_a for every pair). The node's particles whose own
+    spheres, radius 2 h_b, reach the leaf are corrected pair by pair
+    (:func:`_reaching_sum`).
+    """
+    lo = node_lo[leaf]
+    hi = node_hi[leaf]
+    soft = SOFTENING_RADIUS * hmax[leaf]
+    if _gap2(lo, hi, node_lo[node], node_hi[node]) >= soft * soft:
+        d2 = 0.0
+        size = 0.0
+        off2 = 0.0
+        for k in range(3):
+            c = com[node, k]
+            e = max(lo[k] - c, 0.0, c - hi[k])
+            d2 += e * e
+            size = max(size, node_hi[node, k] - node_lo[node, k])
+            o = c - 0.5 * (node_lo[node, k] + node_hi[node, k])
+            off2 += o * o
+        reach = size + theta * np.sqrt(off2)
+        if reach * reach < theta * theta * d2:
+            return 1
+    if node_left[node] < 0:
+        return 2
+    return 0
+
+
+@njit(inline="always", cache=True)
+def _newtonian_pair(lo, hi, soft_leaf, xt, ht, p):
+    """Whether every pair of the leaf [lo, hi] with particle p is Newtonian: p at least
+    2 max(h_max,leaf, h_p) from the leaf's box."""
+    d2 = 0.0
+    for k in range(3):
+        e = max(lo[k] - xt[k, p], 0.0, xt[k, p] - hi[k])
+        d2 += e * e
+    soft = max(soft_leaf, SOFTENING_RADIUS * ht[p])
+    return d2 >= soft * soft
+
+
+@njit(cache=True)
+def _interaction_list(
+    leaf,
+    xt,
+    mt,
+    ht,
+    zot,
+    phaset,
+    node_lo,
+    node_hi,
+    reach_lo,
+    reach_hi,
+    node_left,
+    node_next,
+    node_start,
+    node_count,
+    mass,
+    com,
+    quad,
+    hmax,
+    theta,
+    accepted,
+    opened,
+    far_nodes,
+    far,
+    near,
+):
+    """The leaf's interaction list, gathered into contiguous rows (one row per field): the far
+    nodes, the particles of opened leaves whose pairs with the leaf are all Newtonian, the
+    other particles of opened leaves (the leaf's own among them), and the particles of far
+    nodes whose softening spheres reach the leaf.
+
+    ``accepted`` and ``opened`` (nnodes each: the walk visits a node at most once) and the
+    gather buffers ``far_nodes``, ``far``, ``near`` are the caller's workspace, reused from
+    leaf to leaf; a gather buffer too small is replaced by a larger one. Returns the four
+    arrays and the numbers of far nodes, Newtonian and softened particles (the first columns
+    of their arrays)."""
+    nnodes = node_next.shape[0]
+    lo = node_lo[leaf]
+    hi = node_hi[leaf]
+    soft_leaf = SOFTENING_RADIUS * hmax[leaf]
+    n_acc = 0
+    n_open = 0
+    n_part = 0
+    nreach = 0
+    node = 0
+    while node < nnodes:
+        kind = _classify(
+            leaf, node, node_lo, node_hi, reach_lo, reach_hi, node_left, com, hmax, theta
+        )
+        if kind == 0:
+            node += 1
+            continue
+        if kind == 1:
+            accepted[n_acc] = node
+            n_acc += 1
+            nreach += _reaching(
+                lo,
+                hi,
+                node,
+                xt,
+                mt,
+                ht,
+                zot,
+                phaset,
+                reach_lo,
+                reach_hi,
+                node_left,
+                node_next,
+                node_start,
+                node_count,
+                None,
+                0,
+            )
+        else:
+            opened[n_open] = node
+            n_open += 1
+            n_part += node_count[node]
+        node = node_next[node]
+    if far_nodes.shape[1] < n_acc:
+        far_nodes = np.empty((_NODE_FIELDS, 2 * n_acc))
+    reaching = np.empty((_REACH_FIELDS, nreach))
+    i_reach = 0
+    for i in range(n_acc):
+        node = accepted[i]
+        far_nodes[0, i] = mass[node]
+        for k in range(3):
+            far_nodes[1 + k, i] = com[node, k]
+        for k in range(6):
+            far_nodes[4 + k, i] = quad[node, k]
+        if nreach > 0:
+            i_reach = _reaching(
+                lo,
+                hi,
+                node,
+                xt,
+                mt,
+                ht,
+                zot,
+                phaset,
+                reach_lo,
+                reach_hi,
+                node_left,
+                node_next,
+                node_start,
+                node_count,
+                reaching,
+                i_reach,
+            )
+    if far.shape[1] < n_part:
+        far = np.empty((_FAR_FIELDS, 2 * n_part))
+        near = np.empty((_NEAR_FIELDS, 2 * n_part))
+    nfar = 0
+    nnear = 0
+    for i in range(n_open):
+        node = opened[i]
+        for p in range(node_start[node], node_start[node] + node_count[node]):
+            if _newtonian_pair(lo, hi, soft_leaf, xt, ht, p):
+                for k in range(3):
+                    far[k, nfar] = xt[k, p]
+                far[3, nfar] = mt[p]
+                nfar += 1
+            else:
+                for k in range(3):
+                    near[k, nnear] = xt[k, p]
+                near[3, nnear] = mt[p]
+                near[4, nnear] = ht[p]
+                near[5, nnear] = zot[p]
+                near[6, nnear] = phaset[p]
+                near[7, nnear] = p
+                nnear += 1
+    return far_nodes, n_acc, far, nfar, near, nnear, reaching
+
+
+@njit(cache=True)
+def _reaching(
+    lo,
+    hi,
+    top,
+    xt,
+    mt,
+    ht,
+    zot,
+    phaset,
+    reach_lo,
+    reach_hi,
+    node_left,
+    node_next,
+    node_start,
+    node_count,
+    out,
+    i,
+):
+    """The particles of the subtree ``top`` whose softening spheres, radius 2 h_b, reach the
+    box [lo, hi]: the walk skips the nodes whose reach boxes miss it. Gathered into ``out``
+    from column ``i`` on (counted only if ``out`` is None); returns the next column."""
+    if _gap2(lo, hi, reach_lo[top], reach_hi[top]) > 0.0:
+        return i
+    node = top
+    end = node_next[top]
+    while node < end:
+        if _gap2(lo, hi, reach_lo[node], reach_hi[node]) > 0.0:
+            node = node_next[node]
+        elif node_left[node] >= 0:
+            node += 1
+        else:
+            for p in range(node_start[node], node_start[node] + node_count[node]):
+                d2 = 0.0
+                for k in range(3):
+                    e = max(lo[k] - xt[k, p], 0.0, xt[k, p] - hi[k])
+                    d2 += e * e
+                soft = SOFTENING_RADIUS * ht[p]
+                if d2 < soft * soft:
+                    if out is not None:
+                        for k in range(3):
+                            out[k, i] = xt[k, p]
+                        out[3, i] = mt[p]
+                        out[4, i] = ht[p]
+                        out[5, i] = zot[p]
+                        out[6, i] = phaset[p]
+                    i += 1
+            node = node_next[node]
+    return i
+
+
+# reassociation lets the sums over the contiguous lists vectorise; the summation order is
+# fixed by the list, so a particle's result does not depend on which others are active
+@njit(cache=True, fastmath={"reassoc", "contract", "nsz"})
+def _far_node_sum(xa, ya, za, far_nodes, n_acc):
+    """Acceleration and potential of far nodes, point masses with quadrupoles (eq. G7)."""
+    ax = 0.0
+    ay = 0.0
+    az = 0.0
+    pot = 0.0
+    for j in range(n_acc):
+        dx = xa - far_nodes[1, j]
+        dy = ya - far_nodes[2, j]
+        dz = za - far_nodes[3, j]
+        # a power, not 1 / np.sqrt: numba vectorises the power and not the square root
+        rinv = (dx * dx + dy * dy + dz * dz) ** -0.5
+        rinv2 = rinv * rinv
+        mj = far_nodes[0, j]
+        mr3 = mj * rinv2 * rinv
+        qx = far_nodes[4, j] * dx + far_nodes[5, j] * dy + far_nodes[6, j] * dz
+        qy = far_nodes[5, j] * dx + far_nodes[7, j] * dy + far_nodes[8, j] * dz
+        qz = far_nodes[6, j] * dx + far_nodes[8, j] * dy + far_nodes[9, j] * dz
+        rqr = dx * qx + dy * qy + dz * qz
+        rinv5 = rinv2 * rinv2 * rinv
+        c = mr3 + 2.5 * rqr * rinv5 * rinv2
+        ax += qx * rinv5 - c * dx
+        ay += qy * rinv5 - c * dy
+        az += qz * rinv5 - c * dz
+        pot += -mj * rinv - 0.5 * rqr * rinv5
+    return ax, ay, az, pot
+
+
+@njit(cache=True, fastmath={"reassoc", "contract", "nsz"})
+def _newtonian_sum(xa, ya, za, far, nfar):
+    """Acceleration and potential of point masses all beyond both softening radii."""
+    ax = 0.0
+    ay = 0.0
+    az = 0.0
+    pot = 0.0
+    for j in range(nfar):
+        dx = xa - far[0, j]
+        dy = ya - far[1, j]
+        dz = za - far[2, j]
+        rinv = (dx * dx + dy * dy + dz * dz) ** -0.5
+        mr = far[3, j] * rinv
+        mr3 = mr * rinv * rinv
+        ax -= mr3 * dx
+        ay -= mr3 * dy
+        az -= mr3 * dz
+        pot -= mr
+    return ax, ay, az, pot
+
+
+@njit(cache=True)
+def _softened_sum(xa, ya, za, ha, zoa, pa, self_p, near, nnear):
+    """Softened pairs (eq. G4): the average of the two kernels' forces and potentials within
+    2 max(h_a, h_b), plus the zeta/Omega correction for pairs of the same phase; the particle
+    itself (tree position ``self_p``) is skipped."""
+    ax = 0.0
+    ay = 0.0
+    az = 0.0
+    pot = 0.0
+    for j in range(nnear):
+        if near[7, j] == self_p:
+            continue
+        dx = xa - near[0, j]
+        dy = ya - near[1, j]
+        dz = za - near[2, j]
+        r = np.sqrt(dx * dx + dy * dy + dz * dz)
+        hb = near[4, j]
+        mb = near[3, j]
+        if r >= SOFTENING_RADIUS * max(ha, hb):
+            # the leaf's list holds pairs softened for some of its particles only
+            rinv = 1.0 / r
+            mr = mb * rinv
+            pot -= mr
+            f = -mr * rinv * rinv
+            ax += f * dx
+            ay += f * dy
+            az += f * dz
+            continue
+        fr = 0.5 * (soft_force(r, ha) + soft_force(r, hb))
+        pot += 0.5 * mb * (soft_potential(r, ha) + soft_potential(r, hb))
+        if near[6, j] == pa and r < SOFTENING_RADIUS * max(ha, hb):
+            fr += 0.5 * (zoa * cubic_dwdr(r, ha) + near[5, j] * cubic_dwdr(r, hb))
+        # coincident particles exert no force on each other (the softened force vanishes at
+        # r = 0)
+        f = -mb * fr / r if r > 0.0 else 0.0
+        ax += f * dx
+        ay += f * dy
+        az += f * dz
+    return ax, ay, az, pot
+
+
+@njit(cache=True)
+def _reaching_sum(xa, ya, za, pa, reaching):
+    """The softened part of the pairs with particles of far nodes whose spheres, radius 2 h_b,
+    reach particle a, which the far node took as Newtonian: with r >= 2 h_a (the opening
+    test), eq. G4 differs from Newton's by 0.5 m_b [phi'(r, h_b) - 1/r^2] and the zeta/Omega
+    term of b, the potential by 0.5 m_b [phi(r, h_b) + 1/r]."""
+    ax = 0.0
+    ay = 0.0
+    az = 0.0
+    pot = 0.0
+    for j in range(reaching.shape[1]):
+        dx = xa - reaching[0, j]
+        dy = ya - reaching[1, j]
+        dz = za - reaching[2, j]
+        r = np.sqrt(dx * dx + dy * dy + dz * dz)
+        hb = reaching[4, j]
+        if r >= SOFTENING_RADIUS * hb:
+            continue
+        mb = reaching[3, j]
+        fr = 0.5 * (soft_force(r, hb) - 1.0 / (r * r))
+        if reaching[6, j] == pa:
+            fr += 0.5 * reaching[5, j] * cubic_dwdr(r, hb)
+        pot += 0.5 * mb * (soft_potential(r, hb) + 1.0 / r)
+        f = -mb * fr / r
+        ax += f * dx
+        ay += f * dy
+        az += f * dz
+    return ax, ay, az, pot
+
+
 @njit(parallel=True, cache=True)
 def walk_kernel(
-    x,
-    m,
-    h,
-    zeta_omega,
-    phase,
     xt,
     mt,
     ht,
@@ -237,6 +611,8 @@ def walk_kernel(
     perm,
     node_lo,
     node_hi,
+    reach_lo,
+    reach_hi,
     node_left,
     node_next,
     node_start,
@@ -247,110 +623,75 @@ def walk_kernel(
     hmax,
     theta,
     G,
-    active,
+    groups,
+    active_t,
     accel,
     phi,
 ):
-    """Acceleration and potential of the particles ``active`` by a walk of the whole tree.
+    """Acceleration and potential of the active particles by one walk per leaf ``groups``.
 
-    A node is taken whole, as a point mass with its quadrupole (docs/gravity.md eq. G7),
-    when its largest side s and the distance r from the particle to its centre of mass
-    satisfy s < theta r (Barnes & Hut 1986) *and* the particle lies outside the node's box
-    grown by the softening radius 2 max(h_a, h_max,node), so that every pair inside the node
-    is Newtonian. Otherwise the node is opened; the particles of an opened leaf interact
-    pairwise: softened with the average of the two kernels' forces and potentials within
-    2 max(h_a, h_b) (Price & Monaghan 2007, sec. 3; docs/gravity.md eq. G4), plus the
-    adaptive-softening correction with zeta/Omega of both (the same section; G4) for pairs of the
-    same phase. theta = 0 opens every node: the direct sum. The self term phi(0, h_a) enters
-    the potential. Gather form: ``accel[a]`` and ``phi[a]`` are written (not added) for the
-    active rows only.
+    Each leaf that holds an active particle walks the tree once (:func:`_classify` states the
+    opening test) and gathers its interaction list (:func:`_interaction_list`), which is then
+    summed for each of its particles marked in ``active_t`` (tree order): far nodes as point
+    masses with quadrupoles (docs/gravity.md eq. G7), Newtonian pairs, softened pairs with
+    the zeta/Omega correction (eq. G4), and the self term phi(0, h_a) in the potential.
+    theta = 0 opens every node: the direct sum. The list depends on the leaf only, so a
+    particle's row does not depend on which others are active. Gather form: ``accel`` and
+    ``phi`` are written (not added) for the active rows only.
     """
+    # chunks of leaves, each with its own workspace, reused from leaf to leaf (a leaf's list
+    # does not depend on the workspace it is gathered in)
     nnodes = node_next.shape[0]
-    theta2 = theta * theta
-    for k in prange(active.shape[0]):
-        a = active[k]
-        xa = x[a, 0]
-        ya = x[a, 1]
-        za = x[a, 2]
-        ha = h[a]
-        zoa = zeta_omega[a]
-        pa = phase[a]
-        ax = 0.0
-        ay = 0.0
-        az = 0.0
-        pot = m[a] * soft_potential(0.0, ha)
-        node = 0
-        while node < nnodes:
-            # Barnes-Hut: node size against the distance to its centre of mass
-            dx = xa - com[node, 0]
-            dy = ya - com[node, 1]
-            dz = za - com[node, 2]
-            r2 = dx * dx + dy * dy + dz * dz
-            size = max(
-                node_hi[node, 0] - node_lo[node, 0],
-                max(node_hi[node, 1] - node_lo[node, 1], node_hi[node, 2] - node_lo[node, 2]),
+    nchunk = min(groups.shape[0], 4 * get_num_threads())
+    for c in prange(nchunk):
+        accepted = np.empty(nnodes, dtype=np.int64)
+        opened = np.empty(nnodes, dtype=np.int64)
+        far_nodes = np.empty((_NODE_FIELDS, 256))
+        far = np.empty((_FAR_FIELDS, 1024))
+        near = np.empty((_NEAR_FIELDS, 1024))
+        for g in range(c, groups.shape[0], nchunk):
+            leaf = groups[g]
+            far_nodes, n_acc, far, nfar, near, nnear, reaching = _interaction_list(
+                leaf,
+                xt,
+                mt,
+                ht,
+                zot,
+                phaset,
+                node_lo,
+                node_hi,
+                reach_lo,
+                reach_hi,
+                node_left,
+                node_next,
+                node_start,
+                node_count,
+                mass,
+                com,
+                quad,
+                hmax,
+                theta,
+                accepted,
+                opened,
+                far_nodes,
+                far,
+                near,
             )
-            # the centre of mass's offset from the box centre added to the size: a node
-            # whose mass sits at one side of its box is opened at a larger distance
-            # (Barnes 1994; Salmon & Warren 1994)
-            ox = com[node, 0] - 0.5 * (node_lo[node, 0] + node_hi[node, 0])
-            oy = com[node, 1] - 0.5 * (node_lo[node, 1] + node_hi[node, 1])
-            oz = com[node, 2] - 0.5 * (node_lo[node, 2] + node_hi[node, 2])
-            reach = size + theta * np.sqrt(ox * ox + oy * oy + oz * oz)
-            accept = reach * reach < theta2 * r2
-            if accept:
-                # outside the box grown by the softening radius of every pair it holds
-                soft = SOFTENING_RADIUS * max(ha, hmax[node])
-                bx = max(node_lo[node, 0] - xa, 0.0, xa - node_hi[node, 0])
-                by = max(node_lo[node, 1] - ya, 0.0, ya - node_hi[node, 1])
-                bz = max(node_lo[node, 2] - za, 0.0, za - node_hi[node, 2])
-                accept = bx * bx + by * by + bz * bz >= soft * soft
-            if accept:
-                rinv2 = 1.0 / r2
-                rinv = np.sqrt(rinv2)
-                mr3 = mass[node] * rinv2 * rinv
-                qxx = quad[node, 0]
-                qxy = quad[node, 1]
-                qxz = quad[node, 2]
-                qyy = quad[node, 3]
-                qyz = quad[node, 4]
-                qzz = quad[node, 5]
-                qx = qxx * dx + qxy * dy + qxz * dz
-                qy = qxy * dx + qyy * dy + qyz * dz
-                qz = qxz * dx + qyz * dy + qzz * dz
-                rqr = dx * qx + dy * qy + dz * qz
-                rinv5 = rinv2 * rinv2 * rinv
-                rinv7 = rinv5 * rinv2
-                ax += -mr3 * dx + qx * rinv5 - 2.5 * rqr * rinv7 * dx
-                ay += -mr3 * dy + qy * rinv5 - 2.5 * rqr * rinv7 * dy
-                az += -mr3 * dz + qz * rinv5 - 2.5 * rqr * rinv7 * dz
-                pot += -mass[node] * rinv - 0.5 * rqr * rinv5
-                node = node_next[node]
-            elif node_left[node] < 0:
-                s = node_start[node]
-                for p in range(s, s + node_count[node]):
-                    if perm[p] == a:
-                        continue
-                    dx = xa - xt[0, p]
-                    dy = ya - xt[1, p]
-                    dz = za - xt[2, p]
-                    r = np.sqrt(dx * dx + dy * dy + dz * dz)
-                    hb = ht[p]
-                    mb = mt[p]
-                    fr = 0.5 * (soft_force(r, ha) + soft_force(r, hb))
-                    pot += 0.5 * mb * (soft_potential(r, ha) + soft_potential(r, hb))
-                    if phaset[p] == pa and r < SOFTENING_RADIUS * max(ha, hb):
-                        fr += 0.5 * (zoa * cubic_dwdr(r, ha) + zot[p] * cubic_dwdr(r, hb))
-                    # coincident particles exert no force on each other (the softened force
-                    # vanishes at r = 0)
-                    f = -mb * fr / r if r > 0.0 else 0.0
-                    ax += f * dx
-                    ay += f * dy
-                    az += f * dz
-                node = node_next[node]
-            else:
-                node += 1
-        accel[a, 0] = G * ax
-        accel[a, 1] = G * ay
-        accel[a, 2] = G * az
-        phi[a] = G * pot
+            for p in range(node_start[leaf], node_start[leaf] + node_count[leaf]):
+                if not active_t[p]:
+                    continue
+                xa = xt[0, p]
+                ya = xt[1, p]
+                za = xt[2, p]
+                ha = ht[p]
+                ax1, ay1, az1, pot1 = _far_node_sum(xa, ya, za, far_nodes, n_acc)
+                ax2, ay2, az2, pot2 = _newtonian_sum(xa, ya, za, far, nfar)
+                ax3, ay3, az3, pot3 = _softened_sum(
+                    xa, ya, za, ha, zot[p], phaset[p], p, near, nnear
+                )
+                ax4, ay4, az4, pot4 = _reaching_sum(xa, ya, za, phaset[p], reaching)
+                a = perm[p]
+                accel[a, 0] = G * (ax3 + ax4 + ax2 + ax1)
+                accel[a, 1] = G * (ay3 + ay4 + ay2 + ay1)
+                accel[a, 2] = G * (az3 + az4 + az2 + az1)
+                phi[a] = G * (mt[p] * soft_potential(0.0, ha) + pot3 + pot4 + pot2 + pot1)

@@ -146,6 +146,8 @@ class Gravity(PhysicsModule):
         # and Omega
         zeta[active] = raw[active] / state.omega[active]
         tree = build_tree(state.x, 3, box, LEAF_SIZE)
+        # the reach boxes bound the particles' softening spheres, radius 2h
+        tree.update_radius(_kernels.SOFTENING_RADIUS * state.h)
         perm = tree.perm
         mt = np.ascontiguousarray(state.m[perm])
         ht = np.ascontiguousarray(state.h[perm])
@@ -172,17 +174,16 @@ class Gravity(PhysicsModule):
             quad,
             hmax,
         )
-        # walk the particles in tree order: neighbouring walks then read the same nodes and
-        # leaves while they are in cache (each particle still writes its own row only)
+        # one walk per leaf that holds an active particle (leaves are in preorder, ascending
+        # node_start, so a tree position's leaf is found by bisection)
+        active_t = np.zeros(state.n, dtype=np.bool_)
         position = np.empty(state.n, dtype=np.int64)
         position[perm] = np.arange(state.n, dtype=np.int64)
-        walk_order = active[np.argsort(position[active], kind="stable")]
+        active_t[position[active]] = True
+        first = tree.node_start[tree.leaves]
+        holds = np.unique(np.searchsorted(first, position[active], side="right") - 1)
+        groups = np.ascontiguousarray(tree.leaves[holds])
         _kernels.walk_kernel(
-            state.x,
-            state.m,
-            state.h,
-            zeta,
-            phase,
             tree.xt,
             mt,
             ht,
@@ -191,6 +192,8 @@ class Gravity(PhysicsModule):
             perm,
             tree.node_lo,
             tree.node_hi,
+            tree.node_reach_lo,
+            tree.node_reach_hi,
             tree.node_left,
             tree.node_next,
             tree.node_start,
@@ -201,7 +204,8 @@ class Gravity(PhysicsModule):
             hmax,
             float(self.params.opening_angle),
             self.G,
-            walk_order,
+            groups,
+            active_t,
             accel,
             phi,
         )
