@@ -22,6 +22,10 @@ from ashfall.state import Box, ParticleState
 #: same bars are asserted, not loosened (measured 1.1e-3 and 4.1e-3 at 10^4; docs/gravity.md).
 TREE_P99_TOL = 2.8e-3
 TREE_MAX_TOL = 2e-2
+#: largest relative error of the potential at theta 0.5 with far particles whose softening
+#: reaches the core (test_far_particles_with_wide_softening): measured 5e-5 (1.5e-3 when the
+#: walk omits their softened pairs); 7e-5 on the 10^4 Plummer sphere. A margin of 10
+TREE_PHI_TOL = 5e-4
 #: validation.md 8.2: the median relative force error at the production opening angle
 TREE_MEDIAN_TOL = 1e-3
 #: direct sum against the plain numpy O(N^2) sum: round-off of the summation order
@@ -184,6 +188,31 @@ def test_tree_against_direct_sum():
     a_wide, _ = evaluate(sim, 1.0)
     err_wide = np.linalg.norm(a_wide - a0, axis=1) / np.linalg.norm(a0, axis=1)
     assert err_wide.mean() > err.mean()
+
+
+def test_far_particles_with_wide_softening():
+    """Particles whose softening spheres, 2h, reach a leaf from inside a node it takes whole
+    (the walk corrects those pairs one by one): the outer tenth of a Plummer sphere moved into
+    a clump of radius 0.5 at 8 scale radii, with h = 5, so that their kernels cover the core
+    while the clump is far enough to be taken whole."""
+    sim = plummer(3000)
+    s = sim.state
+    r = np.linalg.norm(s.x, axis=1)
+    outer = r > np.percentile(r, 90)
+    radius = 0.5 * np.random.default_rng(5).random((int(outer.sum()), 1))
+    s.x[outer] = s.x[outer] / r[outer, None] * radius
+    s.x[outer, 0] += 8.0
+    s.h[outer] = 5.0
+    a0, phi0 = evaluate(sim, 0.0)
+    a, phi = evaluate(sim, 0.5)
+    err = np.linalg.norm(a - a0, axis=1) / np.linalg.norm(a0, axis=1)
+    err_phi = np.max(np.abs(phi / phi0 - 1.0))
+    print(
+        f"wide softening: p99 {np.percentile(err, 99):.2e}, max {err.max():.2e}, phi {err_phi:.1e}"
+    )
+    assert np.percentile(err, 99) <= TREE_P99_TOL
+    assert err.max() <= TREE_MAX_TOL
+    assert err_phi <= TREE_PHI_TOL
 
 
 def uniform_sphere(nx):
