@@ -7,7 +7,8 @@ built once per thread count, warmed up (compilation excluded), then timed over s
 the median step time is reported. numba's cold-cache compile time is measured separately, in a
 subprocess with an empty cache. Without ``--cases``, the physics benchmarks beside this file
 run too, among them the peak memory per particle of a 10^6-particle hydro run
-(``bench_memory.py``).
+(``bench_memory.py``) and the cost and accuracy of the gravity walk at theta 0.5 on Plummer
+spheres of 10^4 and 10^5 particles (``bench_gravity.py``).
 """
 
 from __future__ import annotations
@@ -165,6 +166,12 @@ def main(argv=None) -> int:
                 f"{100 * r['fraction']:g}% {r['mask']} {r['search_s']:.3f} s" for r in a["active"]
             ),
             file=sys.stderr,
+        )
+        import bench_gravity
+
+        result["gravity"] = bench_gravity.main(
+            ["--threads", str(threads[0]), "--thetas", "0.5"]
+            + (["--sizes", "2000", "--repeat", "1", "--subset", "500"] if args.quick else [])
         )
         import bench_memory
 

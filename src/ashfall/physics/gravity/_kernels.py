@@ -12,7 +12,7 @@ the leaf's active particles, in gather form: each leaf writes only its own parti
 from __future__ import annotations
 
 import numpy as np
-from numba import get_num_threads, njit, prange
+from numba import njit, prange
 
 #: support radius of the softening kernel in units of h (cubic spline)
 SOFTENING_RADIUS = 2.0
@@ -530,37 +530,47 @@ def _newtonian_sum(xa, ya, za, far, nfar):
     return ax, ay, az, pot
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath={"reassoc", "contract", "nsz"})
 def _softened_sum(xa, ya, za, ha, zoa, pa, self_p, near, nnear):
-    """Softened pairs (eq. G4): the average of the two kernels' forces and potentials within
-    2 max(h_a, h_b), plus the zeta/Omega correction for pairs of the same phase; the particle
-    itself (tree position ``self_p``) is skipped."""
+    """Pairs of opened leaves that may be softened (eq. G4): the average of the two kernels'
+    forces and potentials within 2 max(h_a, h_b), plus the zeta/Omega correction for pairs of
+    the same phase; the particle itself (tree position ``self_p``) is skipped.
+
+    Most pairs of the list are Newtonian for a given a (the list is the leaf's): a first loop,
+    which vectorises, sums those; a second takes the softened ones.
+    """
     ax = 0.0
     ay = 0.0
     az = 0.0
     pot = 0.0
     for j in range(nnear):
-        if near[7, j] == self_p:
-            continue
         dx = xa - near[0, j]
         dy = ya - near[1, j]
         dz = za - near[2, j]
-        r = np.sqrt(dx * dx + dy * dy + dz * dz)
-        hb = near[4, j]
-        mb = near[3, j]
-        if r >= SOFTENING_RADIUS * max(ha, hb):
-            # the leaf's list holds pairs softened for some of its particles only
-            rinv = 1.0 / r
-            mr = mb * rinv
+        r2 = dx * dx + dy * dy + dz * dz
+        soft = SOFTENING_RADIUS * max(ha, near[4, j])
+        if r2 >= soft * soft:
+            rinv = r2**-0.5
+            mr = near[3, j] * rinv
+            f = mr * rinv * rinv
             pot -= mr
-            f = -mr * rinv * rinv
-            ax += f * dx
-            ay += f * dy
-            az += f * dz
+            ax -= f * dx
+            ay -= f * dy
+            az -= f * dz
+    for j in range(nnear):
+        dx = xa - near[0, j]
+        dy = ya - near[1, j]
+        dz = za - near[2, j]
+        r2 = dx * dx + dy * dy + dz * dz
+        hb = near[4, j]
+        soft = SOFTENING_RADIUS * max(ha, hb)
+        if r2 >= soft * soft or near[7, j] == self_p:
             continue
+        r = np.sqrt(r2)
+        mb = near[3, j]
         fr = 0.5 * (soft_force(r, ha) + soft_force(r, hb))
         pot += 0.5 * mb * (soft_potential(r, ha) + soft_potential(r, hb))
-        if near[6, j] == pa and r < SOFTENING_RADIUS * max(ha, hb):
+        if near[6, j] == pa:
             fr += 0.5 * (zoa * cubic_dwdr(r, ha) + near[5, j] * cubic_dwdr(r, hb))
         # coincident particles exert no force on each other (the softened force vanishes at
         # r = 0)
@@ -625,6 +635,7 @@ def walk_kernel(
     G,
     groups,
     active_t,
+    chunks,
     accel,
     phi,
 ):
@@ -642,7 +653,7 @@ def walk_kernel(
     # chunks of leaves, each with its own workspace, reused from leaf to leaf (a leaf's list
     # does not depend on the workspace it is gathered in)
     nnodes = node_next.shape[0]
-    nchunk = min(groups.shape[0], 4 * get_num_threads())
+    nchunk = min(groups.shape[0], chunks)
     for c in prange(nchunk):
         accepted = np.empty(nnodes, dtype=np.int64)
         opened = np.empty(nnodes, dtype=np.int64)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from ashfall.config.spec import param
@@ -206,6 +207,8 @@ class Gravity(PhysicsModule):
             self.G,
             groups,
             active_t,
+            # chunks of leaves for the threads, several each to balance their loads
+            4 * numba.get_num_threads(),
             accel,
             phi,
         )
