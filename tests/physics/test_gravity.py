@@ -19,7 +19,7 @@ from ashfall.state import Box, ParticleState
 
 #: The production bars of the tree at theta = 0.5 on a 10^5-particle Plummer sphere: 99th
 #: percentile and maximum of |a_tree - a_direct| / |a_direct|. At the CI size (10^4) the
-#: same bars are asserted, not loosened (measured 1.1e-3 and 4.1e-3 at 10^4; docs/gravity.md).
+#: same bars are asserted, not loosened (measured 5.3e-4 and 2.2e-3 at 10^4; docs/gravity.md).
 TREE_P99_TOL = 2.8e-3
 TREE_MAX_TOL = 2e-2
 #: largest relative error of the potential at theta 0.5 with far particles whose softening
@@ -35,12 +35,12 @@ MOMENTUM_TOL = 1e-12
 #: validation.md 8.2 / the issue: uniform sphere W within 1% of -3 G M^2 / (5 R)
 SPHERE_TOL = 0.01
 #: |dE/E| of a cold Plummer sphere (2000 particles, theta 0.5, C_force 0.25) from t = 0 to
-#: 0.8 (the core's free fall has begun: 30 global steps, 40 block substeps): measured 3.7e-4
+#: 0.8 (the core's free fall has begun: 30 global steps, 40 block substeps): measured 3.8e-4
 #: and 1.2e-3, the leapfrog's time-step error (halving C_force divides them by 4.8 and 13;
 #: docs/gravity.md). Bars with a margin of 1.3 over the measurement.
 ENERGY_TOL = {"global": 5e-4, "individual": 1.6e-3}
 #: -dE/dx_a / m_a by central differences against the acceleration (Price & Monaghan 2007:
-#: the force with the zeta term is the exact gradient of the softened energy): measured 1e-7,
+#: the force with the zeta term is the exact gradient of the softened energy): measured 2e-8,
 #: the difference step's error; without the zeta term it is 0.2 off for this particle
 GRADIENT_TOL = 1e-5
 

@@ -18,11 +18,12 @@ from ashfall.physics.gravity import _kernels
 from ashfall.registry import register_physics
 from ashfall.state.particles import FieldSpec
 
-#: particles per leaf of the gravity tree. Smaller leaves walk faster but take more small
-#: nodes close by as multipoles: on a 10^4-particle Plummer sphere at theta 0.5 (one
-#: thread), leaves of 4, 8 and 16 cost 103, 116 and 148 us per particle with 99th-percentile
-#: relative force errors of 2.6e-3, 2.2e-3 and 1.1e-3 (maxima 1.6e-2, 9.6e-3, 4.1e-3);
-#: 16 keeps the production bars (2.8e-3, 2e-2) with a margin of 2.6 and 4.9
+#: particles per leaf of the gravity tree, the group of the walk. Larger leaves share one walk
+#: among more particles but open more nodes around the leaf's box: on a 10^5-particle Plummer
+#: sphere at theta 0.5 (one thread, a machine loaded to 4 on 2 cores, so the costs are twice
+#: those of docs/gravity.md), leaves of 8, 16 and 32 cost 130, 79 and 82 us per particle
+#: with 99th-percentile relative force errors of 6.1e-4, 4.5e-4 and 3.5e-4 (maxima 1.0e-3,
+#: 1.6e-3, 8.1e-4); all keep the bars (2.8e-3, 2e-2)
 LEAF_SIZE = 16
 
 POTENTIAL = FieldSpec(
@@ -71,10 +72,11 @@ class Gravity(PhysicsModule):
     sum, the oracle of the tests.
 
     On block steps the node moments are rebuilt each evaluation from every particle's
-    current (drifted) positions and masses, and the walk runs for ``derivs.active``;
-    its rows of ``derivs.a``, ``potential`` and ``gravitational_acceleration`` are written.
-    The time-step criterion is the engine's force criterion sqrt(h/|a|), which sees the
-    gravitational acceleration in ``derivs.a``: no criterion of its own.
+    current (drifted) positions and masses, and the tree is walked once per leaf that holds
+    a particle of ``derivs.active`` (docs/gravity.md, "The tree"); the active rows of
+    ``derivs.a``, ``potential`` and ``gravitational_acceleration`` are written. The time-step
+    criterion is the engine's force criterion sqrt(h/|a|), which sees the gravitational
+    acceleration in ``derivs.a``: no criterion of its own.
 
     Needs 3D, open boundaries and the cubic spline kernel (the softening functions of
     Price & Monaghan 2007, appendix A).
