@@ -246,7 +246,7 @@ def _gap2(lo_a, hi_a, lo_b, hi_b):
 
 
 @njit(inline="always", cache=True)
-def _classify(leaf, node, node_lo, node_hi, reach_lo, reach_hi, node_left, com, hmax, theta):
+def _classify(leaf, node, node_lo, node_hi, node_left, com, hmax, theta):
     """How the group walk of ``leaf`` takes ``node``: 0 open, 1 far node (multipoles), 2 leaf
     whose particles are sorted one by one (:func:`_interaction_list`).
 
@@ -340,9 +340,7 @@ def _interaction_list(
     nreach = 0
     node = 0
     while node < nnodes:
-        kind = _classify(
-            leaf, node, node_lo, node_hi, reach_lo, reach_hi, node_left, com, hmax, theta
-        )
+        kind = _classify(leaf, node, node_lo, node_hi, node_left, com, hmax, theta)
         if kind == 0:
             node += 1
             continue
