@@ -407,8 +407,12 @@ def _interaction_list(
     nnear = 0
     for i in range(n_open):
         node = opened[i]
+        # a leaf farther than both softening radii from the leaf's box is Newtonian whole,
+        # without the test of each particle (which it would pass)
+        soft = SOFTENING_RADIUS * max(hmax[leaf], hmax[node])
+        whole = _gap2(lo, hi, node_lo[node], node_hi[node]) >= soft * soft
         for p in range(node_start[node], node_start[node] + node_count[node]):
-            if _newtonian_pair(lo, hi, soft_leaf, xt, ht, p):
+            if whole or _newtonian_pair(lo, hi, soft_leaf, xt, ht, p):
                 for k in range(3):
                     far[k, nfar] = xt[k, p]
                 far[3, nfar] = mt[p]
