@@ -546,6 +546,44 @@ def block_grain_impulse_kernel(
                 dv_total[a, i] += relative_acceleration[a, i] * dt[a]
 
 
+@njit(inline="always", cache=True)
+def _gas_share(
+    a,
+    b,
+    stepping,
+    dt,
+    phase,
+    x,
+    m,
+    h,
+    period,
+    kid,
+    ndim,
+    norm,
+    radius,
+    v,
+    rho,
+    rho_gas,
+    v_gas,
+    relative_acceleration,
+    grain_stopping_time,
+    back_reaction,
+):
+    """Gas a's part of grain b's impulse over the pair's step: its weight
+    f = m_b W_ab / rho_g(x_b) and grain b's impulse (0 and no impulse for a pair without a
+    stepping member or outside the kernel)."""
+    included, dt_ab = _pair_included(a, b, stepping, dt)
+    if not included:
+        return 0.0, 0.0, 0.0, 0.0
+    w = _grain_weight(a, b, phase, rho_gas, x, h, period, kid, ndim, norm, radius)
+    if w == 0.0:
+        return 0.0, 0.0, 0.0, 0.0
+    gx, gy, gz = _grain_drag(
+        b, dt_ab, v, rho, rho_gas, v_gas, relative_acceleration, grain_stopping_time, back_reaction
+    )
+    return m[b] * w / rho_gas[b], gx, gy, gz
+
+
 @njit(parallel=True, cache=True)
 def block_gas_impulse_kernel(
     phase,
@@ -592,15 +630,20 @@ def block_gas_impulse_kernel(
             dvz = 0.0
             for k in range(indptr[a], indptr[a + 1]):
                 b = np.int64(indices[k])
-                included, dt_ab = _pair_included(a, b, stepping, dt)
-                if not included:
-                    continue
-                w = _grain_weight(a, b, phase, rho_gas, x, h, period, kid, ndim, norm, radius)
-                if w == 0.0:
-                    continue
-                gx, gy, gz = _grain_drag(
+                f, gx, gy, gz = _gas_share(
+                    a,
                     b,
-                    dt_ab,
+                    stepping,
+                    dt,
+                    phase,
+                    x,
+                    m,
+                    h,
+                    period,
+                    kid,
+                    ndim,
+                    norm,
+                    radius,
                     v,
                     rho,
                     rho_gas,
@@ -609,7 +652,8 @@ def block_gas_impulse_kernel(
                     grain_stopping_time,
                     back_reaction,
                 )
-                f = m[b] * w / rho_gas[b]
+                if f == 0.0:
+                    continue
                 dvx -= f * gx
                 dvy -= f * gy
                 dvz -= f * gz
@@ -618,15 +662,20 @@ def block_gas_impulse_kernel(
             nz = v[a, 2] + dvz
             for k in range(indptr[a], indptr[a + 1]):
                 b = np.int64(indices[k])
-                included, dt_ab = _pair_included(a, b, stepping, dt)
-                if not included:
-                    continue
-                w = _grain_weight(a, b, phase, rho_gas, x, h, period, kid, ndim, norm, radius)
-                if w == 0.0:
-                    continue
-                gx, gy, gz = _grain_drag(
+                f, gx, gy, gz = _gas_share(
+                    a,
                     b,
-                    dt_ab,
+                    stepping,
+                    dt,
+                    phase,
+                    x,
+                    m,
+                    h,
+                    period,
+                    kid,
+                    ndim,
+                    norm,
+                    radius,
                     v,
                     rho,
                     rho_gas,
@@ -635,7 +684,8 @@ def block_gas_impulse_kernel(
                     grain_stopping_time,
                     back_reaction,
                 )
-                f = m[b] * w / rho_gas[b]
+                if f == 0.0:
+                    continue
                 heat -= f * (
                     gx * 0.5 * (v[b, 0] + v_new[b, 0] - v[a, 0] - nx)
                     + gy * 0.5 * (v[b, 1] + v_new[b, 1] - v[a, 1] - ny)

@@ -602,9 +602,20 @@ class Radiation(PhysicsModule):
         (:func:`._kernels.explicit_pass_kernel`, the same gradients to round-off). Returns
         (grad_e, dvdx, diff_coef, work, (indptr, end, neighbour, geometry))."""
         n = state.n
-        slots = nbrs.indices.shape[0]
         grad_e = np.zeros((n, 3))
         dvdx = np.zeros((n, 9))
+        cache = self._explicit_gradients(state, nbrs, box, geo, xi, want_dvdx, grad_e, dvdx)
+        diff_coef = np.empty(n)
+        work = np.zeros(n)
+        self._limiter(state, xi, grad_e, dvdx, np.ones(n, dtype=np.uint8), diff_coef, work)
+        return grad_e, dvdx, diff_coef, work, cache
+
+    def _explicit_gradients(self, state, nbrs, box, geo, xi, want_dvdx, grad_e, dvdx):
+        """grad E (and grad v) of every row of ``nbrs`` into ``grad_e`` (``dvdx``) in the
+        explicit pass, which keeps each pair's geometry for the rate; returns that cache
+        (indptr, end, neighbour, geometry)."""
+        n = state.n
+        slots = nbrs.indices.shape[0]
         cache_end = self._buffer("cache_end", (n,), np.int64)
         cache_b = self._buffer("cache_b", (slots,), np.int32)
         geometry = self._buffer("geometry", (slots,))
@@ -624,10 +635,7 @@ class Radiation(PhysicsModule):
             cache_b,
             geometry,
         )
-        diff_coef = np.empty(n)
-        work = np.zeros(n)
-        self._limiter(state, xi, grad_e, dvdx, np.ones(n, dtype=np.uint8), diff_coef, work)
-        return grad_e, dvdx, diff_coef, work, (nbrs.indptr, cache_end, cache_b, geometry)
+        return nbrs.indptr, cache_end, cache_b, geometry
 
     def _exchange(self, state, dt, active):
         """Gas-radiation exchange alone over dt, per particle by backward Euler
@@ -823,26 +831,7 @@ class Radiation(PhysicsModule):
         diff_coef = self.c * state["flux_limiter"] / (state["opacity"] * state.rho)
         work = np.zeros(n)
         if self.leapfrog:
-            slots = nbrs.indices.shape[0]
-            cache_end = self._buffer("cache_end", (n,), np.int64)
-            cache_b = self._buffer("cache_b", (slots,), np.int32)
-            geometry = self._buffer("geometry", (slots,))
-            _kernels.explicit_pass_kernel(
-                self._pair_inputs(state, geo, xi),
-                state.phase(),
-                nbrs.indptr,
-                nbrs.same_end,
-                nbrs.indices,
-                box.period_array(),
-                self.kernel.kid,
-                self.ndim,
-                want_dvdx,
-                grad_e,
-                dvdx,
-                cache_end,
-                cache_b,
-                geometry,
-            )
+            cache = self._explicit_gradients(state, nbrs, box, geo, xi, want_dvdx, grad_e, dvdx)
         else:
             self._gradients(state, nbrs, box, geo, xi, rows, False, grad_e, dvdx)
         self._limiter(state, xi, grad_e, dvdx, rows, diff_coef, work)
@@ -877,18 +866,7 @@ class Radiation(PhysicsModule):
             self._sts_bound[derivs.active] = self._sts_bound_rows[derivs.active]
         if self.leapfrog:
             rate = np.zeros(n)
-            _kernels.cached_rate_kernel(
-                state.rho,
-                xi,
-                diff_coef,
-                work,
-                nbrs.indptr,
-                cache_end,
-                cache_b,
-                geometry,
-                active,
-                rate,
-            )
+            _kernels.cached_rate_kernel(state.rho, xi, diff_coef, work, *cache, active, rate)
             derivs.rate(RADIATION_ENERGY.name, (n,))[derivs.active] += rate[derivs.active]
 
     def timestep_particles(self, state, derivs, idx):
