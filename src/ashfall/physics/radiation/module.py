@@ -764,30 +764,7 @@ class Radiation(PhysicsModule):
                 grad_e, dvdx, diff_coef, work = self._evaluate(state, nbrs, box, geo, xi, want_dvdx)
         active = self._active(state)
         if self.params.radiation_pressure:
-            h_inv, grad_norm = geo
-            _kernels.force_kernel(
-                state.x,
-                state.m,
-                state.rho,
-                state.omega,
-                xi,
-                state["flux_limiter"],
-                grad_e,
-                h_inv,
-                grad_norm,
-                state.phase(),
-                nbrs.indptr,
-                nbrs.indices,
-                box.period_array(),
-                self.kernel.kid,
-                self.ndim,
-                active,
-                derivs.a,
-            )
-            # radiation stiffens the gas: c^2 -> c_s^2 + 4 P_rad/(3 rho), P_rad = E/3
-            # (as Phantom's force.F90, after Commercon et al. 2011)
-            vwave = np.sqrt(state["sound_speed"] ** 2 + (4.0 / 9.0) * np.maximum(xi, 0.0))
-            np.maximum(derivs.signal_speed, vwave, out=derivs.signal_speed)
+            self._force(state, nbrs, box, geo, xi, grad_e, active, derivs, slice(None))
         if self.params.integrator == "sts":
             self._sts_dt_exp = self._sts_explicit_limit(state, nbrs, box, geo, diff_coef, work)
             if self._sts_bound.shape[0] != n:
@@ -809,6 +786,34 @@ class Radiation(PhysicsModule):
                 rate,
             )
             derivs.rate(RADIATION_ENERGY.name, (state.n,))[:] += rate
+
+    def _force(self, state, nbrs, box, geo, xi, grad_e, active, derivs, rows):
+        """The radiation force of the particles ``active`` into ``derivs.a`` (docs eq. 9), and the
+        signal speed of ``rows`` raised to the radiation-stiffened wave speed."""
+        h_inv, grad_norm = geo
+        _kernels.force_kernel(
+            state.x,
+            state.m,
+            state.rho,
+            state.omega,
+            xi,
+            state["flux_limiter"],
+            grad_e,
+            h_inv,
+            grad_norm,
+            state.phase(),
+            nbrs.indptr,
+            nbrs.indices,
+            box.period_array(),
+            self.kernel.kid,
+            self.ndim,
+            active,
+            derivs.a,
+        )
+        # radiation stiffens the gas: c^2 -> c_s^2 + 4 P_rad/(3 rho), P_rad = E/3
+        # (as Phantom's force.F90, after Commercon et al. 2011)
+        vwave = np.sqrt(state["sound_speed"][rows] ** 2 + (4.0 / 9.0) * np.maximum(xi[rows], 0.0))
+        derivs.signal_speed[rows] = np.maximum(derivs.signal_speed[rows], vwave)
 
     def _block_derivatives(self, state, nbrs, box, derivs, geo, xi):
         """compute_derivatives on block steps, for the rows of ``derivs.active`` only.
@@ -836,29 +841,7 @@ class Radiation(PhysicsModule):
             self._gradients(state, nbrs, box, geo, xi, rows, False, grad_e, dvdx)
         self._limiter(state, xi, grad_e, dvdx, rows, diff_coef, work)
         if p.radiation_pressure:
-            h_inv, grad_norm = geo
-            _kernels.force_kernel(
-                state.x,
-                state.m,
-                state.rho,
-                state.omega,
-                xi,
-                state["flux_limiter"],
-                grad_e,
-                h_inv,
-                grad_norm,
-                state.phase(),
-                nbrs.indptr,
-                nbrs.indices,
-                box.period_array(),
-                self.kernel.kid,
-                self.ndim,
-                active,
-                derivs.a,
-            )
-            idx = derivs.active
-            vwave = np.sqrt(state["sound_speed"][idx] ** 2 + (4.0 / 9.0) * np.maximum(xi[idx], 0.0))
-            derivs.signal_speed[idx] = np.maximum(derivs.signal_speed[idx], vwave)
+            self._force(state, nbrs, box, geo, xi, grad_e, active, derivs, derivs.active)
         if p.integrator == "sts":
             self._sts_explicit_limit(state, nbrs, box, geo, diff_coef, work, active)
             if self._sts_bound.shape[0] != n:
