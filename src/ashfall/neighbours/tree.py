@@ -656,7 +656,7 @@ def _update_node_radius(
                 hi = max(hi, v + rb + slack)
             node_reach_lo[node, axis] = lo
             node_reach_hi[node, axis] = hi
-    roots, above = _bottom_up_order(node_count, node_left, node_next)
+    roots, above = bottom_up_order(node_count, node_left, node_next)
     for r in prange(roots.shape[0]):
         for node in range(node_next[roots[r]] - 1, roots[r] - 1, -1):
             _merge_radius(node, node_left, node_right, node_hmax, node_reach_lo, node_reach_hi)
@@ -677,7 +677,7 @@ def _merge_radius(node, node_left, node_right, node_hmax, node_reach_lo, node_re
 
 
 @njit(cache=True)
-def _bottom_up_order(node_count, node_left, node_next):
+def bottom_up_order(node_count, node_left, node_next):
     """The nodes split for a parallel bottom-up pass: ``roots``, the subtrees of at most
     1/_BOTTOM_UP_SUBTREES of the particles (or leaves) that cover the tree, in preorder, and
     ``above``, the nodes above them, in preorder. Each subtree ``roots[r]`` is the index range
@@ -759,7 +759,7 @@ def _refit_boxes(
                 hi = max(hi, v)
             node_lo[node, axis] = lo
             node_hi[node, axis] = hi
-    roots, above = _bottom_up_order(node_count, node_left, node_next)
+    roots, above = bottom_up_order(node_count, node_left, node_next)
     for r in prange(roots.shape[0]):
         for node in range(node_next[roots[r]] - 1, roots[r] - 1, -1):
             _merge_box(node, node_left, node_right, node_lo, node_hi)

@@ -210,7 +210,7 @@ def node_moments(
     Leaves in parallel, then the disjoint subtrees ``roots`` in parallel (each from its last
     node down to its root, children having larger indices than parents), then the nodes
     ``above`` them in reverse preorder: the pattern of the tree's own bottom-up passes
-    (:func:`ashfall.neighbours.tree._bottom_up_order`). ``xt``, ``mt``, ``ht`` are in tree
+    (:func:`ashfall.neighbours.tree.bottom_up_order`). ``xt``, ``mt``, ``ht`` are in tree
     order.
     """
     for k in prange(leaves.shape[0]):

@@ -12,7 +12,7 @@ import numba
 import numpy as np
 
 from ashfall.config.spec import param
-from ashfall.neighbours.tree import _bottom_up_order, build_tree
+from ashfall.neighbours.tree import bottom_up_order, build_tree
 from ashfall.physics.base import PhysicsModule
 from ashfall.physics.gravity import _kernels
 from ashfall.registry import register_physics
@@ -159,7 +159,7 @@ class Gravity(PhysicsModule):
         com = np.empty((nnodes, 3))
         quad = np.empty((nnodes, 6))
         hmax = np.empty(nnodes)
-        roots, above = _bottom_up_order(tree.node_count, tree.node_left, tree.node_next)
+        roots, above = bottom_up_order(tree.node_count, tree.node_left, tree.node_next)
         _kernels.node_moments(
             tree.xt,
             mt,
