@@ -540,60 +540,25 @@ class OneFluidDust(DustScheme):
             return
         active = state.active_mask() & (state.phase() == 0)
         if stepping is not None:
-            self._block_update(state, np.ascontiguousarray(dt, dtype=float), active & stepping)
+            self._update(state, np.ascontiguousarray(dt, dtype=float), active & stepping)
             if STEP_LENGTH.name not in state.fields:
                 state.add_field(STEP_LENGTH, 0.0)
             state[STEP_LENGTH.name][stepping] = dt[stepping]
             return
         if dt <= 0.0:
             return
-        steps = np.full(state.n, float(dt))
-        eps_new = np.empty(state.n)
-        s_new = np.empty(state.n)
-        clipped = _kernels.correct_dust_fraction_kernel(
-            active,
-            state.m,
-            state["dust_fraction"],
-            state["dust_mass_rate_previous"],
-            state["dust_mass_rate"],
-            steps,
-            eps_new,
-            s_new,
-        )
-        if not self.tva:
-            delta_v = np.empty_like(state["dust_velocity_difference"])
-            heat = np.empty(state.n)
-            # the drag heats with the dust fraction of the step's evaluation
-            eps_mid = _eps_of_s(state["dust_fraction_s"])
-            _kernels.relax_delta_v_kernel(
-                active,
-                state["dust_velocity_difference"],
-                state["delta_v_source_previous"],
-                state["delta_v_source"],
-                state["stopping_time"],
-                eps_mid,
-                steps,
-                delta_v,
-                heat,
-            )
-            state["dust_velocity_difference"][:] = delta_v
-            if not self.params.freeze_gas:
-                state.u[active] += heat[active]
-        state["dust_fraction"][:] = eps_new
-        state["dust_fraction_s"][:] = s_new
+        self._update(state, np.full(state.n, float(dt)), active)
         self._dt_hint = float(dt)
         if STEP_LENGTH.name in state.fields:
             # a run on global steps from a snapshot of one on block steps
             state[STEP_LENGTH.name][:] = float(dt)
-        self.clipped_total += int(clipped)
-        self.last_update = OneFluidReport(
-            float(dt), int(clipped), float(np.sum(state.m * eps_new)), self.clipped_total
-        )
 
-    def _block_update(self, state, steps, selected):
-        """:meth:`implicit_update` on block steps, for the particles ``selected`` (moving gas
-        whose step ends now), each over its own step; the others are left alone (their eps,
-        s and dv are those of their step's start, s predicted by the engine)."""
+    def _update(self, state, steps, selected):
+        """:meth:`implicit_update` for the particles ``selected`` (moving gas; on block steps
+        the gas whose step ends now), each over its own step ``steps``; the others are left
+        alone (on block steps their eps, s and dv are those of their step's start, s
+        predicted by the engine). The drag heats with the dust fraction of the step's
+        evaluation."""
         n = state.n
         eps_new, s_new = np.empty(n), np.empty(n)
         clipped = _kernels.correct_dust_fraction_kernel(
