@@ -1,4 +1,4 @@
-"""Self-gravity (docs/gravity.md; validation.md section 8.2): the tree against the direct sum,
+"""Self-gravity (docs/gravity.md; problems.md §8.2): the tree against the direct sum,
 the direct sum against plain numpy, Newton's third law, the uniform sphere's potential
 energy, energy conservation and block steps."""
 
@@ -26,13 +26,13 @@ TREE_MAX_TOL = 2e-2
 #: reaches the core (test_far_particles_with_wide_softening): measured 5e-5 (1.5e-3 when the
 #: walk omits their softened pairs); 7e-5 on the 10^4 Plummer sphere. A margin of 10
 TREE_PHI_TOL = 5e-4
-#: validation.md 8.2: the median relative force error at the production opening angle
+#: problems.md §8.2: the median relative force error at the production opening angle
 TREE_MEDIAN_TOL = 1e-3
 #: direct sum against the plain numpy O(N^2) sum: round-off of the summation order
 DIRECT_TOL = 1e-12
 #: |sum m a| / sum |m a| with the direct sum: round-off (pairwise antisymmetric terms)
 MOMENTUM_TOL = 1e-12
-#: validation.md 8.2 / the issue: uniform sphere W within 1% of -3 G M^2 / (5 R)
+#: problems.md §8.2: uniform sphere W within 1% of -3 G M^2 / (5 R)
 SPHERE_TOL = 0.01
 #: |dE/E| of a cold Plummer sphere (2000 particles, theta 0.5, C_force 0.25) from t = 0 to
 #: 0.8 (the core's free fall has begun: 30 global steps, 40 block substeps): measured 3.8e-4
@@ -166,7 +166,7 @@ def test_newton_third_law_direct_sum():
 
 
 def test_tree_against_direct_sum():
-    """validation.md 8.2 at 10^4 particles: the bars of 10^5 hold, and the momentum error
+    """problems.md §8.2 at 10^4 particles: the bars of 10^5 hold, and the momentum error
     of the one-sided walk is reported."""
     sim = plummer(10000)
     a0, phi0 = evaluate(sim, 0.0)
